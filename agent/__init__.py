@@ -1,0 +1,1 @@
+"""The companion-computer side: talks to the vehicle only through MAVLink."""

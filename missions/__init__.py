@@ -1,0 +1,1 @@
+"""Scripted intruder missions: the format, the shipped library and the player."""

@@ -1,0 +1,5 @@
+"""Shared test set-up: off-screen EGL rendering and loopback-only ports."""
+
+import os
+
+os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
