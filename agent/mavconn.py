@@ -1,0 +1,55 @@
+"""Opening a MAVLink connection the way the agent needs it: MAVLink 2, ardupilotmega, big buffers.
+
+MAVLink 2 is required, not optional: CAMERA_IMAGE_CAPTURED (263), CAMERA_TRACKING_IMAGE_STATUS
+(275) and COMMAND_ACK's result_param2 exist only on the v2 wire. pymavlink picks the wire
+version from the MAVLINK20 environment variable when it loads a dialect, so it is set here and the
+dialect is reloaded if mavutil was already imported in MAVLink 1 mode.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import socket
+from typing import Any
+
+os.environ["MAVLINK20"] = "1"
+
+from pymavlink import mavutil  # noqa: E402  (must follow MAVLINK20)
+
+log = logging.getLogger(__name__)
+
+# A lockstep span with camera frames can deliver a few hundred datagrams before the agent reads.
+RCVBUF_BYTES = 4 * 1024 * 1024
+
+
+def ensure_mavlink2() -> Any:
+    """Return the MAVLink 2 ardupilotmega dialect module, loading it if mavutil holds another."""
+    os.environ["MAVLINK20"] = "1"
+    if mavutil.current_dialect != "ardupilotmega" or "v20" not in mavutil.mavlink.__name__:
+        mavutil.set_dialect("ardupilotmega")
+    return mavutil.mavlink
+
+
+def connect(url: str, *, source_system: int = 255, source_component: int = 191) -> Any:
+    """Open ``url`` (``udpin:0.0.0.0:14550``, ``udpout:...``, ``tcp:127.0.0.1:5760``, serial) as MAVLink 2.
+
+    Raises OSError with the URL in the message when the endpoint cannot be opened (port in use,
+    TCP refused). Default ids: sysid 255 (a GCS, the id ArduCopter's SYSID_MYGCS expects),
+    component 191 (MAV_COMP_ID_ONBOARD_COMPUTER).
+    """
+    ensure_mavlink2()
+    try:
+        conn = mavutil.mavlink_connection(
+            url, source_system=source_system, source_component=source_component, autoreconnect=False,
+            dialect="ardupilotmega",
+        )
+    except (OSError, socket.error) as exc:
+        raise OSError(f"cannot open MAVLink endpoint {url!r}: {exc}") from exc
+    sock = getattr(conn, "port", None)
+    if isinstance(sock, socket.socket):
+        try:
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
+        except OSError:  # a kernel cap (net.core.rmem_max) is not fatal
+            log.debug("could not raise SO_RCVBUF on %s", url)
+    return conn
