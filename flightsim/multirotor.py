@@ -4,13 +4,14 @@ Conventions (see also docs/ARCHITECTURE.md):
 
 - Motor order is ArduPilot Quad-X: 1 front-right (CCW), 2 rear-left (CCW), 3 front-left (CW),
   4 rear-right (CW). Body frame x forward, y right, z down.
-- A motor command ``u`` in 0..1 is the actuator output (ArduPilot's post-expo motor output). It first
-  passes a first-order lag (``motor_tau_up_s`` when rising, ``motor_tau_down_s`` when falling), then
-  the thrust curve ``T = max_thrust_n * ((1 - e) * u + e * u**2)`` with ``e = thrust_expo``, the
-  curve ArduPilot's MOT_THST_EXPO linearises; e = 0.65 is ArduPilot's default, so a controller using
-  that expo gets thrust linear in its demand. ``config.hover_throttle`` is the command that hovers;
-  ``config.hover_thrust_fraction`` is the same point in thrust units (what MOT_THST_HOVER holds when
-  the controller applies the expo).
+- A motor command ``u`` in 0..1 is the actuator output (ArduPilot's normalised PWM). It first passes a
+  first-order lag (``motor_tau_up_s`` when rising, ``motor_tau_down_s`` when falling), then the
+  thrust curve of ArduPilot's SITL motor (SIM_Motor pwm_to_command + calc_thrust):
+  ``r = clip((u - spin_min) / (spin_max - spin_min), 0, 1)``, ``T = max_thrust_n * ((1 - e) r + e r^2)``
+  with ``e = thrust_expo``. Defaults are ArduCopter's MOT_SPIN_MIN 0.15, MOT_SPIN_MAX 0.95,
+  MOT_THST_EXPO 0.65, so a mixer applying the same thrust_to_actuator gets thrust linear in its demand.
+  ``config.hover_throttle`` is the actuator command that hovers; ``config.hover_thrust_fraction``
+  (= 1 / thrust-to-weight) is the same point in thrust units, i.e. the right MOT_THST_HOVER.
 - Each rotor also yields a drag torque ``yaw_torque_coeff_m * T`` on the body: CCW rotors (1, 2) push
   the body clockwise seen from above (positive yaw), CW rotors (3, 4) counter-clockwise.
 - Wind enters as JSBSim's atmospheric wind (``atmosphere/wind-*-fps``); the model's linear drag acts
@@ -73,7 +74,9 @@ class MultirotorConfig:
     mass_kg: float = 1.5
     arm_length_m: float = 0.25
     max_thrust_n: float = 1.9 * 1.5 * GRAVITY / 4.0  # per motor
-    thrust_expo: float = 0.65  # MOT_THST_EXPO-like curvature of thrust vs command
+    thrust_expo: float = 0.65  # MOT_THST_EXPO: curvature of thrust vs command
+    spin_min: float = 0.15  # MOT_SPIN_MIN: command below which a motor gives no thrust
+    spin_max: float = 0.95  # MOT_SPIN_MAX: command at which thrust saturates at max_thrust_n
     motor_tau_up_s: float = 0.0125
     motor_tau_down_s: float = 0.025
     yaw_torque_coeff_m: float = 0.016  # rotor drag torque per newton of thrust
@@ -104,6 +107,8 @@ class MultirotorConfig:
                 raise ValueError(f"{name} must be finite and >= 0, got {value!r}")
         if not 0.0 <= self.thrust_expo <= 1.0:
             raise ValueError(f"thrust_expo must be in [0, 1], got {self.thrust_expo!r}")
+        if not 0.0 <= self.spin_min < self.spin_max <= 1.0:
+            raise ValueError(f"need 0 <= spin_min < spin_max <= 1, got {self.spin_min!r}, {self.spin_max!r}")
         if self.mass_kg < FRAME_MASS_KG:
             raise ValueError(f"mass_kg must be >= the frame's {FRAME_MASS_KG} kg, got {self.mass_kg!r}")
         if self.thrust_to_weight <= 1.0:
@@ -134,17 +139,21 @@ class MultirotorConfig:
 
     def thrust_fraction(self, command: float) -> float:
         """Steady-state thrust of one motor, as a fraction of ``max_thrust_n``, for a command 0..1."""
+        r = (command - self.spin_min) / (self.spin_max - self.spin_min)
+        r = 0.0 if r < 0.0 else 1.0 if r > 1.0 else r
         e = self.thrust_expo
-        return (1.0 - e) * command + e * command * command
+        return (1.0 - e) * r + e * r * r
 
     def command_for_thrust_fraction(self, fraction: float) -> float:
-        """Inverse of :meth:`thrust_fraction` (ArduPilot's thrust_to_actuator without spin limits)."""
+        """Inverse of :meth:`thrust_fraction` (ArduPilot's thrust_to_actuator) for fraction in [0, 1]."""
         if not 0.0 <= fraction <= 1.0:
             raise ValueError(f"thrust fraction must be in [0, 1], got {fraction!r}")
         e = self.thrust_expo
         if e == 0.0:
-            return fraction
-        return ((e - 1.0) + math.sqrt((1.0 - e) ** 2 + 4.0 * e * fraction)) / (2.0 * e)
+            r = fraction
+        else:
+            r = ((e - 1.0) + math.sqrt((1.0 - e) ** 2 + 4.0 * e * fraction)) / (2.0 * e)
+        return self.spin_min + (self.spin_max - self.spin_min) * r
 
 
 class _JSBSimToLogging(jsbsim.FGLogger):
@@ -435,10 +444,17 @@ class Multirotor:
         self._n_wind[2].set_double_value(wd / FT)
 
     def _write_rotors(self) -> None:
-        e = self.config.thrust_expo
+        cfg = self.config
+        e = cfg.thrust_expo
         lin = 1.0 - e
+        lo = cfg.spin_min
+        inv_span = 1.0 / (cfg.spin_max - lo)
         scale = self._thrust_lbf
-        t = [scale * (lin * u + e * u * u) for u in self._motor]
+        t = []
+        for u in self._motor:
+            r = (u - lo) * inv_span
+            r = 0.0 if r < 0.0 else 1.0 if r > 1.0 else r
+            t.append(scale * (lin * r + e * r * r))
         for node, thrust in zip(self._n_thrust, t):
             node.set_double_value(thrust)
         self._n_yaw.set_double_value(self._yaw_lbfft_per_lbf * (t[0] + t[1] - t[2] - t[3]))

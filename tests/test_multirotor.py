@@ -138,3 +138,26 @@ def test_position_round_trips_through_geodesy(quad: Multirotor) -> None:
     assert lon == pytest.approx(quad.fdm["position/long-gc-deg"], abs=1e-10)
     assert alt == pytest.approx(quad.fdm["position/h-sl-meters"], abs=1e-6)
     assert np.allclose(state.position_ned, (120.0, -80.0, -30.0), atol=1e-6)
+
+
+def test_thrust_curve_is_ardupilots() -> None:
+    cfg = MultirotorConfig()
+    assert cfg.thrust_fraction(cfg.spin_min) == 0.0
+    assert cfg.thrust_fraction(0.05) == 0.0  # idle below MOT_SPIN_MIN
+    assert cfg.thrust_fraction(cfg.spin_max) == pytest.approx(1.0)
+    assert cfg.thrust_fraction(1.0) == pytest.approx(1.0)
+    for f in (0.0, 0.1, 0.5, 0.9, 1.0):
+        assert cfg.thrust_fraction(cfg.command_for_thrust_fraction(f)) == pytest.approx(f)
+
+
+def test_motor_lag_is_first_order_and_asymmetric(quad: Multirotor) -> None:
+    cfg = quad.config
+    quad.reset((0.0, 0.0, -20.0), 0.0, airborne=True)
+    hover_thrust = quad.motor_thrusts_n[0]
+    run(quad, [cfg.spin_max] * 4, cfg.motor_tau_up_s)
+    up = (quad.motor_thrusts_n[0] - hover_thrust)
+    assert 0.4 < up / (cfg.max_thrust_n - hover_thrust) < 0.75  # ~63 % of the command step, through the curve
+    quad.reset((0.0, 0.0, -20.0), 0.0, airborne=True)
+    run(quad, [cfg.spin_min] * 4, cfg.motor_tau_up_s)
+    down = hover_thrust - quad.motor_thrusts_n[0]
+    assert 0.2 < down / hover_thrust < 0.55  # slower down: well under 63 % after tau_up
