@@ -245,11 +245,12 @@ class Multirotor:
         self._motor = [0.0, 0.0, 0.0, 0.0]  # lagged commands (rotor state)
         self._commands = np.zeros(4)
         self._wind = (0.0, 0.0, 0.0)
-        self._time_s = 0.0
+        self._t0 = 0.0  # clock = _t0 + _steps * dt: no float drift over long runs
+        self._steps = 0
         self._state = VehicleState()
         self.local_gravity_mps2 = GRAVITY
         self._calibrate_gravity()
-        self.reset((0.0, 0.0, 0.0), 0.0, airborne=False)
+        self.reset((0.0, 0.0, 0.0), 0.0, airborne=False, time_s=0.0)
 
     # --- set-up -----------------------------------------------------------------------------------
 
@@ -322,7 +323,7 @@ class Multirotor:
 
     @property
     def time_s(self) -> float:
-        return self._time_s
+        return self._t0 + self._steps * self.dt
 
     @property
     def motor_thrusts_n(self) -> np.ndarray:
@@ -346,8 +347,9 @@ class Multirotor:
         *,
         airborne: bool,
         velocity_ned: Sequence[float] | np.ndarray = (0.0, 0.0, 0.0),
+        time_s: float | None = None,
     ) -> VehicleState:
-        """Place the vehicle level at ``yaw`` (rad) and restart its clock at 0.
+        """Place the vehicle level at ``yaw`` (rad); the clock goes on unless ``time_s`` restarts it.
 
         airborne: at ``position_ned`` with ``velocity_ned``, motors spun up to hover thrust so it does
         not drop. Otherwise on its feet at (north, east), resting on the ground (the down coordinate
@@ -358,6 +360,8 @@ class Multirotor:
         yaw = float(yaw)
         if not math.isfinite(yaw):
             raise ValueError(f"yaw must be finite, got {yaw!r}")
+        if time_s is not None and not (math.isfinite(time_s) and time_s >= 0.0):
+            raise ValueError(f"time_s must be finite and >= 0, got {time_s!r}")
         if math.sqrt(vn * vn + ve * ve + vd * vd) > MAX_RESET_SPEED_MPS:
             raise ValueError(f"velocity_ned faster than {MAX_RESET_SPEED_MPS} m/s: {velocity_ned!r}")
         ground = self.ground_down(north, east)
@@ -397,7 +401,8 @@ class Multirotor:
         if not airborne:
             for _ in range(int(round(0.1 / self.dt))):  # let the springs take the weight (no trim)
                 self.fdm.run()
-        self._time_s = 0.0
+        if time_s is not None:
+            self._t0, self._steps = float(time_s), 0
         self._state = self._read_state()
         return self._state
 
@@ -431,7 +436,7 @@ class Multirotor:
         self._commands = np.array((c0, c1, c2, c3), dtype=float)
         self._write_rotors()
         self.fdm.run()
-        self._time_s += self.dt
+        self._steps += 1
         self._state = self._read_state()
         return self._state
 
@@ -480,7 +485,7 @@ class Multirotor:
         w = self._n_rates
         f = self._n_force
         return VehicleState(
-            time_s=self._time_s,
+            time_s=self._t0 + self._steps * self.dt,
             position_ned=np.array((
                 (lat - self._lat0) * self._r_north,
                 dlon * self._r_east,

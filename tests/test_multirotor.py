@@ -42,7 +42,7 @@ def test_hover_holds_altitude(quad: Multirotor) -> None:
     assert np.allclose(state.position_ned, (3.0, -2.0, -10.0), atol=0.01)
     assert np.allclose(state.velocity_ned, 0.0, atol=0.005)
     assert state.yaw == pytest.approx(0.7, abs=1e-4)
-    assert state.time_s == pytest.approx(3.0)
+    assert state.time_s - start.time_s == pytest.approx(3.0)
 
 
 def test_free_fall_accelerates_at_g(quad: Multirotor) -> None:
