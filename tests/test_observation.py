@@ -1,0 +1,107 @@
+"""Observation encoding and stacking, action scaling (agent.observation, agent.action)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from agent.action import ACTION_SCALES, ActionScale, VelocityCommand, clip_action, scale_action, unscale_action
+from agent.kinematics import body_to_ned, ned_to_body, wrap_pi
+from agent.observation import (
+    NO_BOX,
+    ObservationBuilder,
+    ObservationStacker,
+    box_perimeter,
+    decode_box,
+    encode_step,
+    normalise_box,
+    observation_bounds,
+)
+
+SCALE = ActionScale()
+
+
+def test_normalise_box_clips_and_drops_empty():
+    assert normalise_box((32, 24, 64, 48), 320, 240) == pytest.approx((0.1, 0.1, 0.2, 0.2))
+    assert normalise_box((-10, -10, 32, 24), 320, 240) == pytest.approx((0.0, 0.0, 0.1, 0.1))
+    assert normalise_box((330, 10, 400, 20), 320, 240) is None  # wholly outside
+    assert normalise_box((10, 10, 10, 20), 320, 240) is None  # zero width
+    assert normalise_box(None, 320, 240) is None
+    assert normalise_box((float("nan"), 0, 1, 1), 320, 240) is None
+
+
+def test_encode_step_layout():
+    step = encode_step((0.1, 0.2, 0.3, 0.4), (4.0, -1.5, 3.0), math.pi / 2, SCALE)
+    assert step.dtype == np.float32 and step.shape == (8,)
+    np.testing.assert_allclose(step, [0.1, 0.2, 0.3, 0.4, 0.5, -0.5, 1.0, 0.5], rtol=1e-6)
+
+
+def test_encode_step_sentinel_and_clip():
+    step = encode_step(None, (100.0, 0.0, float("nan")), 3 * math.pi / 2, SCALE)
+    assert list(step[:4]) == [NO_BOX] * 4
+    assert step[4] == 2.0 and step[6] == 0.0  # saturated; NaN -> 0
+    assert step[7] == pytest.approx(-0.5)  # 270 degrees wraps to -90
+    assert decode_box(step) is None
+    assert decode_box(encode_step((0.1, 0.2, 0.3, 0.4), (0, 0, 0), 0.0, SCALE)) == pytest.approx((0.1, 0.2, 0.3, 0.4))
+
+
+def test_bounds_hold_every_encoding():
+    low, high = observation_bounds()
+    assert low.shape == high.shape == (5, 8)
+    for box in (None, (0.0, 0.0, 1.0, 1.0)):
+        for v in ((-50, -50, -50), (50, 50, 50)):
+            for yaw in (-math.pi, 0.0, 3.1):
+                s = encode_step(box, v, yaw, SCALE)
+                assert np.all(s >= low[0]) and np.all(s <= high[0])
+
+
+def test_stacker_reset_fills_and_push_shifts():
+    st = ObservationStacker()
+    first = np.arange(8, dtype=np.float32)
+    s = st.reset(first)
+    assert s.shape == (5, 8) and s.dtype == np.float32
+    assert np.all(s == first)
+    for k in range(1, 4):
+        s = st.push(first + 10 * k)
+    np.testing.assert_array_equal(s[:, 0], [0, 0, 10, 20, 30])  # oldest first, newest last
+    s[0, 0] = 99  # a copy: the stacker is not changed
+    assert st.stack[0, 0] == 0
+
+
+def test_builder_uses_relative_yaw_and_body_velocity():
+    b = ObservationBuilder(SCALE)
+    s = b.reset(None, (0.0, 8.0, 0.0), math.pi / 2)  # heading east, flying east at 8 m/s
+    np.testing.assert_allclose(s[-1, 4:], [1.0, 0.0, 0.0, 0.0], atol=1e-6)
+    s = b.step((0.4, 0.4, 0.6, 0.6), (0.0, 8.0, 0.0), math.pi)  # turned to south: east is now left
+    np.testing.assert_allclose(s[-1, 4:], [0.0, -2.0, 0.0, 0.5], atol=1e-6)  # -8/3 saturates at -2
+    assert box_perimeter(decode_box(s[-1])) == pytest.approx(0.8)
+
+
+def test_frames_roundtrip_and_wrap():
+    for yaw in (-3.0, -1.0, 0.0, 0.5, 2.9):
+        v = np.array([1.0, -2.0, 0.5])
+        np.testing.assert_allclose(body_to_ned(ned_to_body(v, yaw), yaw), v, atol=1e-12)
+    np.testing.assert_allclose(ned_to_body((1.0, 0.0, 0.0), math.pi / 2), (0.0, -1.0, 0.0), atol=1e-12)
+    assert wrap_pi(math.pi) == pytest.approx(-math.pi)
+    assert wrap_pi(-math.pi) == pytest.approx(-math.pi)
+    assert wrap_pi(3 * math.pi / 2) == pytest.approx(-math.pi / 2)
+
+
+def test_action_scaling_presets_and_clip():
+    cmd = scale_action([0.5, -1.0, 0.25, 2.0], ACTION_SCALES["default"])
+    assert cmd.forward_mps == pytest.approx(4.0)
+    assert cmd.right_mps == pytest.approx(-3.0)
+    assert cmd.down_mps == pytest.approx(0.75)
+    assert cmd.yaw_rate_rads == pytest.approx(math.pi / 2)  # clipped to 1
+    paper = ActionScale.preset("paper")
+    assert paper.vector.tolist() == [1.0, 1.0, 1.0, 1.0]
+    np.testing.assert_allclose(unscale_action(VelocityCommand(0.5, 0, -2, 0.5), paper), [0.5, 0, -1, 0.5])
+    np.testing.assert_allclose(cmd.velocity_ned(math.pi / 2), [3.0, 4.0, 0.75], atol=1e-12)
+    with pytest.raises(ValueError):
+        clip_action([0, 0, 0, float("nan")])
+    with pytest.raises(ValueError):
+        clip_action([0, 0, 0])
+    with pytest.raises(ValueError):
+        ActionScale.preset("fast")
+    with pytest.raises(ValueError):
+        ActionScale(forward_mps=0.0)

@@ -1,0 +1,80 @@
+"""PID visual-servo baseline: signs, limits and search behaviour (agent.pid)."""
+
+import numpy as np
+import pytest
+
+from agent.action import ActionScale
+from agent.observation import ObservationStacker, encode_step
+from agent.pid import PidGains, PidPolicy
+from agent.policy import Policy
+
+SCALE = ActionScale()
+TARGET_SIDE = 0.0625  # square box with the default target perimeter 0.25
+
+
+def obs(box):
+    return ObservationStacker().reset(encode_step(box, (0.0, 0.0, 0.0), 0.0, SCALE))
+
+
+def square(cx, cy, side=TARGET_SIDE):
+    return (cx - side / 2, cy - side / 2, cx + side / 2, cy + side / 2)
+
+
+def test_is_a_policy():
+    assert isinstance(PidPolicy(), Policy)
+
+
+def test_centred_at_target_size_is_still():
+    a = PidPolicy().act(obs(square(0.5, 0.5)))
+    np.testing.assert_allclose(a, 0.0, atol=1e-6)
+
+
+def test_box_right_of_centre_turns_right_and_left_turns_left():
+    assert PidPolicy().act(obs(square(0.8, 0.5)))[3] > 0
+    assert PidPolicy().act(obs(square(0.2, 0.5)))[3] < 0
+
+
+def test_box_below_centre_descends_above_climbs():
+    assert PidPolicy().act(obs(square(0.5, 0.8)))[2] > 0  # + is down
+    assert PidPolicy().act(obs(square(0.5, 0.2)))[2] < 0
+
+
+def test_small_box_goes_forward_big_box_backs_off():
+    assert PidPolicy().act(obs(square(0.5, 0.5, side=0.02)))[0] > 0
+    assert PidPolicy().act(obs(square(0.5, 0.5, side=0.2)))[0] < 0
+
+
+def test_forward_gated_by_alignment():
+    centred = PidPolicy().act(obs(square(0.5, 0.5, side=0.02)))[0]
+    off = PidPolicy().act(obs(square(0.9, 0.5, side=0.02)))[0]
+    assert 0 < off < centred
+
+
+def test_lateral_zero_by_default_and_follows_gain():
+    assert PidPolicy().act(obs(square(0.8, 0.5)))[1] == 0.0
+    assert PidPolicy(PidGains(lateral_kp=0.5)).act(obs(square(0.8, 0.5)))[1] > 0
+
+
+def test_outputs_are_clipped():
+    a = PidPolicy(PidGains(yaw_kp=100, vertical_kp=100, forward_kp=100)).act(obs(square(0.99, 0.99, side=0.001)))
+    assert np.all(np.abs(a) <= 1.0) and a.dtype == np.float32
+
+
+def test_lost_box_searches_towards_last_seen_side():
+    pid = PidPolicy()
+    lost = obs(None)
+    np.testing.assert_allclose(pid.act(lost), [0, 0, 0, 0.5])  # never seen: clockwise
+    pid.act(obs(square(0.1, 0.5)))  # last seen on the left
+    np.testing.assert_allclose(pid.act(lost), [0, 0, 0, -0.5])
+    pid.reset()
+    np.testing.assert_allclose(pid.act(lost), [0, 0, 0, 0.5])
+
+
+def test_integral_and_derivative_terms():
+    pid = PidPolicy(PidGains(yaw_kp=0.0, yaw_kd=0.0, yaw_ki=1.0, dt=0.1, integral_limit=0.25))
+    outs = [pid.act(obs(square(0.75, 0.5)))[3] for _ in range(10)]  # e_x = 0.5
+    assert outs[0] == pytest.approx(0.05) and outs[1] == pytest.approx(0.1)
+    assert outs[-1] == pytest.approx(0.25)  # anti-windup clamp
+    d = PidPolicy(PidGains(yaw_kp=0.0, yaw_kd=0.1, dt=0.1))
+    assert d.act(obs(square(0.5, 0.5)))[3] == 0.0
+    assert d.act(obs(square(0.6, 0.5)))[3] == pytest.approx(0.2)  # 0.1 * 0.2 / 0.1
