@@ -1,0 +1,140 @@
+"""A constant-velocity Kalman filter on the intruder's box, the paper's "filtered" step.
+
+State [cx, cy, w, h, vcx, vcy, vw, vh] in pixels and pixels per frame. It
+- smooths detector jitter (measurement noise proportional to the box size: a 5 px box jitters by a
+  fraction of a pixel, a 100 px one by several),
+- bridges short misses by predicting ("coasting") for up to ``max_coast`` frames, then drops the track,
+- rejects implausible jumps: a detection whose Mahalanobis distance to the prediction exceeds the
+  gate is ignored (treated as a miss), so one false alarm elsewhere in the image does not yank the
+  box; after the track is dropped the next detection starts a new one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from agent.vision.types import Box, Detection
+
+_H = np.hstack([np.eye(4), np.zeros((4, 4))])
+
+
+@dataclass(frozen=True)
+class BoxFilterConfig:
+    max_coast: int = 5  # frames predicted without a matched detection before the track is dropped
+    gate_chi2: float = 16.0  # squared Mahalanobis gate on (cx, cy, w, h); chi2(4) 99.7 % ~ 16
+    meas_rel: float = 0.08  # measurement std as a fraction of the box size (plus meas_abs px)
+    meas_abs: float = 0.5
+    accel_rel: float = 0.02  # process (acceleration) std per frame, fraction of box size (plus accel_abs px)
+    accel_abs: float = 0.5
+    init_vel_std: float = 8.0  # px/frame: the velocity is unknown when a track starts
+    min_size: float = 1.0
+
+
+@dataclass(frozen=True)
+class FilteredBox:
+    box_px: Box
+    score: float  # the matched detection's score, decayed while coasting
+    coasted: bool  # True when no detection was matched this frame
+    misses: int  # consecutive frames without a matched detection
+
+
+class BoxFilter:
+    def __init__(self, config: BoxFilterConfig | None = None):
+        self.config = config or BoxFilterConfig()
+        self.reset()
+
+    def reset(self) -> None:
+        self.x: np.ndarray | None = None
+        self.P: np.ndarray | None = None
+        self.misses = 0
+        self.score = 0.0
+
+    @property
+    def active(self) -> bool:
+        return self.x is not None
+
+    # -- Kalman pieces -------------------------------------------------------------------------
+    def _scale(self) -> float:
+        return float(max(np.sqrt(max(self.x[2], 1.0) * max(self.x[3], 1.0)), self.config.min_size))
+
+    def _R(self, size: float) -> np.ndarray:
+        c = self.config
+        s = c.meas_rel * size + c.meas_abs
+        return np.diag([s * s, s * s, s * s, s * s])
+
+    def _predict(self, dt: float) -> None:
+        c = self.config
+        F = np.eye(8)
+        F[:4, 4:] = dt * np.eye(4)
+        q = c.accel_rel * self._scale() + c.accel_abs
+        # white-acceleration model, per axis: [[dt^4/4, dt^3/2], [dt^3/2, dt^2]] q^2
+        G = np.vstack([0.5 * dt * dt * np.eye(4), dt * np.eye(4)])
+        self.x = F @ self.x
+        self.P = F @ self.P @ F.T + (G @ G.T) * q * q
+        self.x[2:4] = np.maximum(self.x[2:4], self.config.min_size)
+
+    def _start(self, det: Detection) -> None:
+        z = _measurement(det)
+        size = float(np.sqrt(max(z[2], 1.0) * max(z[3], 1.0)))
+        self.x = np.concatenate([z, np.zeros(4)])
+        self.P = np.zeros((8, 8))
+        self.P[:4, :4] = self._R(size)
+        self.P[4:, 4:] = np.eye(4) * self.config.init_vel_std**2
+        self.misses = 0
+        self.score = det.score
+
+    def mahalanobis2(self, det: Detection) -> float:
+        """Squared distance of a detection from the current (predicted) box, in its covariance."""
+        z = _measurement(det)
+        S = _H @ self.P @ _H.T + self._R(self._scale())
+        y = z - _H @ self.x
+        return float(y @ np.linalg.solve(S, y))
+
+    def _correct(self, det: Detection) -> None:
+        z = _measurement(det)
+        S = _H @ self.P @ _H.T + self._R(self._scale())
+        K = self.P @ _H.T @ np.linalg.inv(S)
+        self.x = self.x + K @ (z - _H @ self.x)
+        self.P = (np.eye(8) - K @ _H) @ self.P
+        self.misses = 0
+        self.score = det.score
+
+    # -- public --------------------------------------------------------------------------------
+    def update(self, detections: list[Detection] | Detection | None, dt: float = 1.0) -> FilteredBox | None:
+        """Feed one frame's detections (any number, or None); return the filtered box or None."""
+        if isinstance(detections, Detection):
+            dets = [detections]
+        else:
+            dets = list(detections or [])
+        if self.x is None:
+            if not dets:
+                return None
+            self._start(max(dets, key=lambda d: d.score))
+            return self.output(coasted=False)
+        self._predict(dt)
+        gated = [(self.mahalanobis2(d), d) for d in dets]
+        gated = [(m, d) for m, d in gated if m <= self.config.gate_chi2]
+        if gated:
+            self._correct(min(gated, key=lambda md: md[0])[1])
+            return self.output(coasted=False)
+        self.misses += 1
+        if self.misses > self.config.max_coast:
+            self.reset()
+            if dets:  # the old track is gone: the best detection now starts a new one
+                self._start(max(dets, key=lambda d: d.score))
+                return self.output(coasted=False)
+            return None
+        self.score *= 0.8
+        return self.output(coasted=True)
+
+    def output(self, coasted: bool) -> FilteredBox:
+        cx, cy, w, h = self.x[:4]
+        box = (float(cx - w / 2), float(cy - h / 2), float(cx + w / 2), float(cy + h / 2))
+        return FilteredBox(box, float(self.score), coasted, self.misses)
+
+
+def _measurement(det: Detection) -> np.ndarray:
+    x0, y0, x1, y1 = det.box_px
+    return np.array([(x0 + x1) / 2, (y0 + y1) / 2, x1 - x0, y1 - y0], dtype=np.float64)

@@ -1,0 +1,94 @@
+"""``chase detector train|eval``: train the tiny CenterNet on ``chase dataset`` output, or score a detector."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+from pathlib import Path
+
+log = logging.getLogger(__name__)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    sub = parser.add_subparsers(dest="detector_command", metavar="{train,eval}")
+    sub.required = True
+    t = sub.add_parser("train", help="train the detector on a YOLO-layout dataset and export ONNX")
+    t.add_argument("--data", type=Path, required=True, help="dataset folder (images/, labels/, data.yaml)")
+    t.add_argument("--out", type=Path, default=Path("/tmp/chase-detector"), help="run folder: checkpoints, metrics, export")
+    t.add_argument("--export", type=Path, default=None, help="also write detector.{onnx,json,pt} here (e.g. agent/weights)")
+    t.add_argument("--epochs", type=int, default=30)
+    t.add_argument("--batch", type=int, default=32)
+    t.add_argument("--lr", type=float, default=3e-3)
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--threads", type=int, default=2, help="torch threads (the shared machines have 2 cores)")
+    t.add_argument("--max-train-images", type=int, default=None)
+
+    e = sub.add_parser("eval", help="precision / recall / mean IoU by distance band, and frames/s")
+    e.add_argument("--data", type=Path, required=True)
+    e.add_argument("--split", default="all", help="train, val, test or all (default: all; use a held-out set)")
+    e.add_argument("--weights", type=Path, default=None, help="detector.onnx (default: the shipped one)")
+    e.add_argument("--yolo", type=Path, default=None, help="score a YOLOv5/v8 ONNX export instead")
+    e.add_argument("--backend", choices=("opencv", "torch"), default="opencv")
+    e.add_argument("--score-threshold", type=float, default=None)
+    e.add_argument("--max-images", type=int, default=None)
+    e.add_argument("--fps-seconds", type=float, default=3.0, help="time spent measuring frames/s (0: skip)")
+    e.add_argument("--json", type=Path, default=None, help="write the figures here")
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.detector_command == "train":
+        return _train(args)
+    return _eval(args)
+
+
+def _train(args: argparse.Namespace) -> int:
+    from agent.vision.train import TrainConfig, train
+
+    cfg = TrainConfig(data=args.data, out=args.out, export=args.export, epochs=args.epochs, batch=args.batch,
+                      lr=args.lr, seed=args.seed, threads=args.threads, max_train_images=args.max_train_images)
+    summary = train(cfg)
+    print(json.dumps({k: summary[k] for k in ("best_epoch", "train_wall_s", "tuned_threshold")}, indent=2))
+    return 0
+
+
+def _eval(args: argparse.Namespace) -> int:
+    import torch
+
+    from agent.vision.evaluate import evaluate, format_report, load_samples, measure_fps
+
+    torch.set_num_threads(1)
+    if args.yolo is not None:
+        from agent.vision.yolo_onnx import YoloOnnxDetector
+
+        kw = {} if args.score_threshold is None else {"score_threshold": args.score_threshold}
+        det = YoloOnnxDetector(args.yolo, **kw)
+    else:
+        from agent.vision.cnn_detector import CnnDetector
+
+        det = CnnDetector(args.weights, backend=args.backend, score_threshold=args.score_threshold)
+        trained_on = _trained_on(det.path)
+        if trained_on and Path(trained_on).resolve() == args.data.resolve():
+            log.warning("%s is the dataset these weights were trained on: use a held-out set", args.data)
+    samples = load_samples(args.data, args.split)
+    if args.max_images:
+        samples = samples[: args.max_images]
+    report = evaluate(det, samples).to_dict()
+    if args.fps_seconds > 0:
+        report["fps"] = measure_fps(det, [s.load_rgb() for s in samples[:50]], args.fps_seconds)
+    else:
+        report["fps"] = None
+    report["data"] = str(args.data)
+    report["split"] = args.split
+    print(format_report(report))
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(report, indent=2) + "\n")
+    return 0
+
+
+def _trained_on(onnx_path: Path) -> str | None:
+    side = onnx_path.with_suffix(".json")
+    if side.exists():
+        return json.loads(side.read_text()).get("trained_on")
+    return None

@@ -1,0 +1,127 @@
+"""The shipped intruder detector: the tiny CenterNet, run through OpenCV DNN (measured fastest) or torch."""
+
+from __future__ import annotations
+
+import json
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from agent.vision import centernet_decode
+from agent.vision.boxes import Letterbox, letterbox
+from agent.vision.types import Detection, validate_image
+
+log = logging.getLogger(__name__)
+
+WEIGHTS_DIR = Path(__file__).resolve().parents[1] / "weights"
+DEFAULT_WEIGHTS = WEIGHTS_DIR / "detector.onnx"
+
+
+@dataclass(frozen=True)
+class ModelInfo:
+    """The sidecar JSON written next to the ONNX file by ``chase detector train``."""
+
+    width: int = 320
+    height: int = 240
+    stride: int = 4
+    score_threshold: float = 0.3
+    net: dict | None = None  # NetConfig fields, for the torch backend
+
+    @classmethod
+    def load(cls, onnx_path: Path) -> ModelInfo:
+        side = onnx_path.with_suffix(".json")
+        if not side.exists():
+            log.warning("no %s next to the model; assuming 320x240 stride 4", side.name)
+            return cls()
+        data = json.loads(side.read_text())
+        return cls(**{k: data[k] for k in ("width", "height", "stride", "score_threshold", "net") if k in data})
+
+
+class CnnDetector:
+    """Single-class detector; ``detect(rgb)`` returns at most ``max_detections`` boxes, best first.
+
+    backend "opencv" runs the ONNX file through cv2.dnn; "torch" runs the .pt checkpoint beside it
+    with BatchNorm folded (both measured by bench/bench_detector.py; OpenCV DNN is ~2x faster on one
+    core because torch's depthwise convolutions are slow at these sizes).
+    """
+
+    def __init__(
+        self,
+        weights: str | Path | None = None,
+        *,
+        backend: str = "opencv",
+        score_threshold: float | None = None,
+        nms_iou: float = 0.5,
+        max_detections: int = 5,
+    ):
+        path = Path(weights) if weights is not None else DEFAULT_WEIGHTS
+        if path.suffix == ".pt":
+            path = path.with_suffix(".onnx")
+        if not path.exists():
+            raise FileNotFoundError(f"detector weights not found: {path}")
+        self.path = path
+        self.info = ModelInfo.load(path)
+        self.score_threshold = self.info.score_threshold if score_threshold is None else float(score_threshold)
+        self.nms_iou = nms_iou
+        self.max_detections = max_detections
+        self.backend = backend
+        if backend == "opencv":
+            self._net = cv2.dnn.readNetFromONNX(str(path))
+            self._forward = self._forward_opencv
+        elif backend == "torch":
+            self._torch_model = _load_torch(path.with_suffix(".pt"))
+            self._forward = self._forward_torch
+        else:
+            raise ValueError(f"backend must be 'opencv' or 'torch', got {backend!r}")
+
+    def preprocess(self, image: np.ndarray) -> tuple[np.ndarray, Letterbox]:
+        fitted, lb = letterbox(image, self.info.width, self.info.height)
+        # HWC uint8 -> NCHW float32 in 0..1, one native pass; channels stay RGB as in training
+        blob = cv2.dnn.blobFromImage(fitted, 1.0 / 255.0, swapRB=False, crop=False)
+        return blob, lb
+
+    def _forward_opencv(self, blob: np.ndarray) -> np.ndarray:
+        self._net.setInput(blob)
+        return self._net.forward()[0]
+
+    def _forward_torch(self, blob: np.ndarray) -> np.ndarray:
+        import torch
+
+        with torch.inference_mode():
+            return self._torch_model(torch.from_numpy(blob)).numpy()[0]
+
+    def raw(self, image: np.ndarray) -> np.ndarray:
+        """The (5, H/4, W/4) output map for an image (for tests and debugging)."""
+        blob, _ = self.preprocess(validate_image(image))
+        return self._forward(blob)
+
+    def detect(self, image: np.ndarray) -> list[Detection]:
+        image = validate_image(image)
+        blob, lb = self.preprocess(image)
+        out = self._forward(blob)
+        boxes, scores = centernet_decode.decode(
+            out, self.info.stride, self.score_threshold, self.nms_iou, self.max_detections
+        )
+        if len(boxes) == 0:
+            return []
+        boxes = lb.to_image(boxes)
+        h, w = image.shape[:2]
+        boxes[:, [0, 2]] = boxes[:, [0, 2]].clip(0, w)
+        boxes[:, [1, 3]] = boxes[:, [1, 3]].clip(0, h)
+        return [Detection(tuple(float(v) for v in b), float(s)) for b, s in zip(boxes, scores)]
+
+
+def _load_torch(pt_path: Path):
+    import torch
+
+    from agent.vision.model import NetConfig, TinyCenterNet, fuse_for_inference
+
+    if not pt_path.exists():
+        raise FileNotFoundError(f"torch checkpoint not found: {pt_path}")
+    ckpt = torch.load(pt_path, map_location="cpu", weights_only=True)
+    model = TinyCenterNet(NetConfig(**ckpt["net"]))
+    model.load_state_dict(ckpt["state_dict"])
+    return fuse_for_inference(model)

@@ -1,0 +1,119 @@
+"""A tiny single-class CenterNet for small intruders: a heatmap + offset + size head at stride 4.
+
+Why this shape: an intruder 15 m away is ~5 px wide at 320x240 / 90 deg, 40 m away ~2 px, so the
+head must sit at a fine stride (4) with sub-cell offsets; a stride-16 context path (5x5 depthwise
+kernels, top-down sums as in an FPN) lets the same head size a close intruder 150 px wide. Every
+block is depthwise-separable with BN + ReLU, so the whole net is ~25 M multiply-adds at 320x240 and
+runs well over 200 frames/s on one CPU core.
+
+Output: one tensor (N, 5, H/4, W/4): [heat logit, offset x, offset y, log w, log h] per cell. A cell
+(i, j) predicts the box centre at ((j + ox) * 4, (i + oy) * 4) and size (4 e^lw, 4 e^lh) pixels.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+STRIDE = 4
+OUT_CHANNELS = 5  # heat logit, dx, dy, log w, log h
+
+
+@dataclass(frozen=True)
+class NetConfig:
+    """Widths of the network; the input size is free (any multiple of 16)."""
+
+    stem: int = 16
+    c4: int = 24  # stride 4
+    c8: int = 40  # stride 8
+    c16: int = 64  # stride 16
+    head: int = 24
+    heat_prior: float = 0.01  # initial heat probability (focal-loss practice)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+class ConvBNReLU(nn.Sequential):
+    def __init__(self, cin: int, cout: int, k: int = 3, stride: int = 1, groups: int = 1, dilation: int = 1):
+        pad = dilation * (k - 1) // 2
+        super().__init__(
+            nn.Conv2d(cin, cout, k, stride, pad, dilation=dilation, groups=groups, bias=False),
+            nn.BatchNorm2d(cout),
+            nn.ReLU(inplace=True),
+        )
+
+
+class DWSep(nn.Sequential):
+    """Depthwise k x k then pointwise 1 x 1, each with BN + ReLU."""
+
+    def __init__(self, cin: int, cout: int, stride: int = 1, k: int = 3, dilation: int = 1):
+        super().__init__(ConvBNReLU(cin, cin, k, stride, groups=cin, dilation=dilation), ConvBNReLU(cin, cout, 1))
+
+
+class Residual(nn.Module):
+    def __init__(self, block: nn.Module):
+        super().__init__()
+        self.block = block
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return x + self.block(x)
+
+
+class TinyCenterNet(nn.Module):
+    def __init__(self, config: NetConfig | None = None):
+        super().__init__()
+        c = config or NetConfig()
+        self.config = c
+        self.stem = ConvBNReLU(3, c.stem, 3, 2)  # /2
+        self.s4 = nn.Sequential(DWSep(c.stem, c.c4, 2), Residual(DWSep(c.c4, c.c4)))  # /4
+        self.s8 = nn.Sequential(DWSep(c.c4, c.c8, 2), Residual(DWSep(c.c8, c.c8)))  # /8
+        self.s16 = nn.Sequential(
+            DWSep(c.c8, c.c16, 2), Residual(DWSep(c.c16, c.c16, k=5)), Residual(DWSep(c.c16, c.c16, k=5, dilation=2))
+        )  # /16, receptive field ~ 250 px for close intruders
+        self.lat16 = ConvBNReLU(c.c16, c.head, 1)
+        self.lat8 = ConvBNReLU(c.c8, c.head, 1)
+        self.lat4 = ConvBNReLU(c.c4, c.head, 1)
+        self.td8 = DWSep(c.head, c.head)
+        self.td4 = DWSep(c.head, c.head)
+        self.out = nn.Conv2d(c.head, OUT_CHANNELS, 1)
+        self._init_head(c.heat_prior)
+
+    def _init_head(self, prior: float) -> None:
+        nn.init.normal_(self.out.weight, std=0.01)
+        nn.init.zeros_(self.out.bias)
+        with torch.no_grad():
+            self.out.bias[0] = float(torch.logit(torch.tensor(prior)))
+            self.out.bias[1:3] = 0.5  # cell centre
+            self.out.bias[3:5] = 0.3  # ~5 px boxes
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        f4 = self.s4(self.stem(x))
+        f8 = self.s8(f4)
+        f16 = self.s16(f8)
+        p = self.lat16(f16)
+        p = self.td8(F.interpolate(p, scale_factor=2.0, mode="nearest") + self.lat8(f8))
+        p = self.td4(F.interpolate(p, scale_factor=2.0, mode="nearest") + self.lat4(f4))
+        return self.out(p)
+
+
+def fuse_for_inference(model: TinyCenterNet) -> nn.Module:
+    """Fold every BatchNorm into its convolution (eval-mode copy): fewer ops for torch inference."""
+    import copy
+
+    from torch.nn.utils.fusion import fuse_conv_bn_eval
+
+    fused = copy.deepcopy(model).eval()
+    for module in fused.modules():
+        if isinstance(module, ConvBNReLU):
+            conv, bn = module[0], module[1]
+            module[0] = fuse_conv_bn_eval(conv, bn)
+            module[1] = nn.Identity()
+    return fused
+
+
+def count_parameters(model: nn.Module) -> int:
+    return sum(p.numel() for p in model.parameters())

@@ -1,0 +1,204 @@
+"""``chase detector train``: fit the tiny CenterNet on a YOLO-layout dataset, keep the best, export ONNX."""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from agent.vision import centernet_decode, targets
+from agent.vision.augment import AugmentConfig, augment
+from agent.vision.export import save_detector
+from agent.vision.metrics import Counts, Report, frame_distance, match
+from agent.vision.model import STRIDE, NetConfig, TinyCenterNet, count_parameters
+from agent.vision.yolo_data import Sample, load_split
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class TrainConfig:
+    data: Path
+    out: Path = Path("/tmp/chase-detector")
+    export: Path | None = None  # also write detector.{onnx,json,pt} here (e.g. agent/weights)
+    epochs: int = 30
+    batch: int = 32
+    lr: float = 3e-3
+    weight_decay: float = 1e-4
+    warmup_epochs: float = 1.0
+    seed: int = 0
+    threads: int = 2
+    box_weight: float = 2.0
+    max_train_images: int | None = None
+    score_threshold: float = 0.3  # used for per-epoch metrics; the exported one is tuned on val
+    net: NetConfig = field(default_factory=NetConfig)
+    augment: AugmentConfig = field(default_factory=AugmentConfig)
+
+
+class ImageCache:
+    """All images of a split decoded once into one uint8 array (320x240x3 = 230 kB each)."""
+
+    def __init__(self, samples: list[Sample]):
+        first = samples[0].load_rgb()
+        self.images = np.empty((len(samples), *first.shape), np.uint8)
+        self.images[0] = first
+        for k, s in enumerate(tqdm(samples[1:], desc="loading images", leave=False, mininterval=2), 1):
+            self.images[k] = s.load_rgb()
+
+
+def make_batch(cache: ImageCache, samples: list[Sample], idx: np.ndarray, cfg: TrainConfig, epoch: int,
+               train: bool) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    h, w = cache.images.shape[1:3]
+    oh, ow = h // STRIDE, w // STRIDE
+    imgs = np.empty((len(idx), h, w, 3), np.uint8)
+    heat = np.empty((len(idx), 1, oh, ow), np.float32)
+    box_t = np.empty((len(idx), 4, oh, ow), np.float32)
+    wgt = np.empty((len(idx), 1, oh, ow), np.float32)
+    for k, i in enumerate(idx):
+        img, boxes = cache.images[i], samples[i].boxes_px
+        if train:
+            # one generator per (seed, epoch, image): the run is reproducible whatever the batch order
+            rng = np.random.default_rng([cfg.seed, epoch, int(i)])
+            img, boxes = augment(img, boxes, rng, cfg.augment)
+        imgs[k] = img
+        heat[k], box_t[k], wgt[k] = targets.encode(boxes, oh, ow, STRIDE)
+    # NHWC memory as channels_last: ~1.6x faster convolutions on CPU than NCHW here
+    x = torch.from_numpy(imgs).permute(0, 3, 1, 2).float().div_(255.0).contiguous(memory_format=torch.channels_last)
+    return x, torch.from_numpy(heat), torch.from_numpy(box_t), torch.from_numpy(wgt)
+
+
+def predict_maps(model: TinyCenterNet, cache: ImageCache, batch: int = 64) -> np.ndarray:
+    model.eval()
+    outs = []
+    with torch.inference_mode():
+        for s in range(0, len(cache.images), batch):
+            x = torch.from_numpy(cache.images[s : s + batch]).permute(0, 3, 1, 2).float().div_(255.0)
+            x = x.contiguous(memory_format=torch.channels_last)
+            outs.append(model(x).numpy())
+    return np.concatenate(outs)
+
+
+def score_maps(maps: np.ndarray, samples: list[Sample], threshold: float) -> Report:
+    rep = Report()
+    for m, s in zip(maps, samples):
+        boxes, scores = centernet_decode.decode(m, STRIDE, threshold)
+        rep.add_frame(match(boxes, scores, s.boxes_px, 0.5, s.distances_m), frame_distance(s.distances_m, len(s.boxes_px)))
+    return rep
+
+
+def tune_threshold(maps: np.ndarray, samples: list[Sample]) -> tuple[float, dict]:
+    """Pick the score threshold with the best F1 over all val frames (negatives included)."""
+    best = (-1.0, 0.3, {})
+    for t in (0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.6, 0.7):
+        c = score_maps(maps, samples, t).overall
+        f1 = 2 * c.precision * c.recall / max(c.precision + c.recall, 1e-9)
+        if f1 > best[0] + 1e-9:
+            best = (f1, t, {"threshold": t, "f1": f1, "precision": c.precision, "recall": c.recall})
+    return best[1], best[2]
+
+
+def _lr_at(cfg: TrainConfig, step: int, steps_per_epoch: int) -> float:
+    total = cfg.epochs * steps_per_epoch
+    warm = max(1, int(cfg.warmup_epochs * steps_per_epoch))
+    if step < warm:
+        return cfg.lr * (step + 1) / warm
+    return cfg.lr * 0.5 * (1 + math.cos(math.pi * (step - warm) / max(1, total - warm)))
+
+
+def train(cfg: TrainConfig) -> dict:
+    torch.set_num_threads(cfg.threads)
+    torch.manual_seed(cfg.seed)
+    cfg.out.mkdir(parents=True, exist_ok=True)
+    train_s, val_s = load_split(cfg.data, "train"), load_split(cfg.data, "val")
+    if cfg.max_train_images:
+        train_s = train_s[: cfg.max_train_images]
+    t_load = time.perf_counter()
+    train_c, val_c = ImageCache(train_s), ImageCache(val_s)
+    h, w = train_c.images.shape[1:3]
+    if h % 16 or w % 16:
+        raise ValueError(f"image size {w}x{h} must be a multiple of 16 for the stride-16 path")
+    log.info("cached %d train + %d val images %dx%d in %.1fs", len(train_s), len(val_s), w, h, time.perf_counter() - t_load)
+    model = TinyCenterNet(cfg.net).to(memory_format=torch.channels_last)
+    log.info("TinyCenterNet %s: %d parameters", cfg.net, count_parameters(model))
+    decay = [p for n, p in model.named_parameters() if p.ndim > 1]
+    no_decay = [p for n, p in model.named_parameters() if p.ndim <= 1]
+    opt = torch.optim.AdamW([{"params": decay, "weight_decay": cfg.weight_decay}, {"params": no_decay, "weight_decay": 0.0}], lr=cfg.lr)
+    steps = max(1, len(train_s) // cfg.batch)
+    best_key, best_epoch, history = -1.0, -1, []
+    metrics_path = cfg.out / "metrics.jsonl"
+    metrics_path.write_text("")
+    t0 = time.perf_counter()
+    step = 0
+    for epoch in range(cfg.epochs):
+        model.train()
+        order = np.random.default_rng([cfg.seed, epoch, 7]).permutation(len(train_s))
+        bar = tqdm(range(steps), desc=f"epoch {epoch + 1}/{cfg.epochs}", mininterval=5)
+        run_heat = run_box = 0.0
+        for b in bar:
+            idx = order[b * cfg.batch : (b + 1) * cfg.batch]
+            x, heat, box_t, wgt = make_batch(train_c, train_s, idx, cfg, epoch, train=True)
+            for g in opt.param_groups:
+                g["lr"] = _lr_at(cfg, step, steps)
+            out = model(x)
+            l_heat = targets.focal_loss(out[:, :1], heat)
+            l_box = targets.giou_loss(targets.decode_boxes(out, STRIDE), box_t, wgt)
+            loss = l_heat + cfg.box_weight * l_box
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(model.parameters(), 10.0)
+            opt.step()
+            step += 1
+            run_heat = 0.9 * run_heat + 0.1 * float(l_heat) if b else float(l_heat)
+            run_box = 0.9 * run_box + 0.1 * float(l_box) if b else float(l_box)
+            bar.set_postfix(heat=f"{run_heat:.3f}", box=f"{run_box:.3f}")
+        maps = predict_maps(model, val_c)
+        rep = score_maps(maps, val_s, cfg.score_threshold)
+        c: Counts = rep.overall
+        f1 = 2 * c.precision * c.recall / max(c.precision + c.recall, 1e-9)
+        key = f1 + 0.1 * c.mean_iou  # ties on F1 go to tighter boxes
+        rec = {"epoch": epoch + 1, "loss_heat": run_heat, "loss_box": run_box, "val_precision": c.precision,
+               "val_recall": c.recall, "val_mean_iou": c.mean_iou, "val_f1": f1,
+               "val_core_recall": rep.core.recall, "val_core_precision": rep.core.precision,
+               "elapsed_s": time.perf_counter() - t0}
+        history.append(rec)
+        with metrics_path.open("a") as f:
+            f.write(json.dumps(rec) + "\n")
+        log.info("epoch %d: val P %.4f R %.4f mIoU %.3f (2-15 m: P %.4f R %.4f) loss heat %.3f box %.3f [%.0fs]",
+                 epoch + 1, c.precision, c.recall, c.mean_iou, rep.core.precision, rep.core.recall, run_heat, run_box,
+                 rec["elapsed_s"])
+        if key > best_key:
+            best_key, best_epoch = key, epoch + 1
+            torch.save({"net": cfg.net.to_dict(), "state_dict": model.state_dict(), "epoch": epoch + 1}, cfg.out / "best.pt")
+    wall = time.perf_counter() - t0
+    ckpt = torch.load(cfg.out / "best.pt", weights_only=True)
+    model.load_state_dict(ckpt["state_dict"])
+    maps = predict_maps(model, val_c)
+    thr, tuned = tune_threshold(maps, val_s)
+    summary = {"best_epoch": best_epoch, "train_wall_s": wall, "train_images": len(train_s), "val_images": len(val_s),
+               "tuned_threshold": tuned, "val_at_threshold": score_maps(maps, val_s, thr).to_dict(),
+               "config": _jsonable(asdict(cfg))}
+    (cfg.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    extra = {"trained_on": str(cfg.data), "train_images": len(train_s), "seed": cfg.seed, "epochs": cfg.epochs,
+             "best_epoch": best_epoch, "train_wall_s": round(wall, 1)}
+    save_detector(model, cfg.out, width=w, height=h, score_threshold=thr, extra=extra)
+    if cfg.export:
+        save_detector(model, cfg.export, width=w, height=h, score_threshold=thr, extra=extra)
+    log.info("done in %.0fs: best epoch %d, threshold %.2f, val %s", wall, best_epoch, thr, tuned)
+    return summary
+
+
+def _jsonable(obj):
+    if isinstance(obj, dict):
+        return {k: _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj

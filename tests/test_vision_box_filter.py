@@ -1,0 +1,88 @@
+"""BoxFilter: coasts through misses, tracks a moving box, gates out jumps, drops stale tracks."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from agent.vision.box_filter import BoxFilter, BoxFilterConfig
+from agent.vision.boxes import iou
+from agent.vision.types import Detection
+
+
+def _det(cx: float, cy: float, w: float = 10.0, h: float = 8.0, score: float = 0.9) -> Detection:
+    return Detection((cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2), score)
+
+
+def test_no_detection_no_track() -> None:
+    f = BoxFilter()
+    assert f.update([]) is None
+    assert f.update(None) is None
+    assert not f.active
+
+
+def test_tracks_a_moving_box_and_coasts_through_misses() -> None:
+    f = BoxFilter(BoxFilterConfig(max_coast=5))
+    vx, vy = 3.0, -1.5  # px per frame
+    for k in range(20):
+        out = f.update([_det(50 + vx * k, 150 + vy * k)])
+        assert out is not None and not out.coasted
+    # velocity learned: predict three missed frames along the line
+    for k in range(20, 23):
+        out = f.update([])
+        assert out is not None and out.coasted and out.misses == k - 19
+        truth = _det(50 + vx * k, 150 + vy * k).box_px
+        assert iou(out.box_px, truth) > 0.8, (k, out.box_px, truth)
+    out = f.update([_det(50 + vx * 23, 150 + vy * 23)])
+    assert not out.coasted and out.misses == 0
+
+
+def test_track_dropped_after_max_coast() -> None:
+    f = BoxFilter(BoxFilterConfig(max_coast=2))
+    f.update([_det(100, 100)])
+    assert f.update([]) is not None
+    assert f.update([]) is not None
+    assert f.update([]) is None
+    assert not f.active
+
+
+def test_gating_ignores_a_far_false_alarm_and_picks_the_consistent_detection() -> None:
+    f = BoxFilter()
+    for k in range(10):
+        f.update([_det(100 + k, 100)])
+    out = f.update([_det(300, 30, score=0.99)])  # a jump across the image: rejected, coasted instead
+    assert out.coasted
+    assert abs(0.5 * (out.box_px[0] + out.box_px[2]) - 110) < 3
+    out = f.update([_det(300, 30, score=0.99), _det(111, 100, score=0.5)])
+    assert not out.coasted
+    assert abs(0.5 * (out.box_px[0] + out.box_px[2]) - 111) < 2
+
+
+def test_new_track_starts_after_the_old_one_is_lost() -> None:
+    f = BoxFilter(BoxFilterConfig(max_coast=1))
+    for k in range(5):
+        f.update([_det(100, 100)])
+    f.update([_det(280, 40)])  # gated out, coasting (1 miss)
+    out = f.update([_det(280, 40)])  # second miss > max_coast: restart on the new detection
+    assert out is not None and not out.coasted
+    assert iou(out.box_px, _det(280, 40).box_px) > 0.99
+
+
+def test_smooths_jitter() -> None:
+    rng = np.random.default_rng(0)
+    f = BoxFilter()
+    raw_err, filt_err = [], []
+    for k in range(200):
+        cx, cy = 100 + 0.5 * k, 120.0
+        z = _det(cx + rng.normal(0, 1.0), cy + rng.normal(0, 1.0), 20 + rng.normal(0, 1.0), 16 + rng.normal(0, 1.0))
+        out = f.update([z])
+        if k > 20:
+            truth = _det(cx, cy, 20, 16).box_px
+            raw_err.append(1 - iou(z.box_px, truth))
+            filt_err.append(1 - iou(out.box_px, truth))
+    assert np.mean(filt_err) < 0.8 * np.mean(raw_err)
+
+
+def test_accepts_a_single_detection() -> None:
+    out = BoxFilter().update(_det(10, 10))
+    assert out.box_px == pytest.approx(_det(10, 10).box_px)
