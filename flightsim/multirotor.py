@@ -21,6 +21,8 @@ Conventions (see also docs/ARCHITECTURE.md):
   ``ned_to_geodetic(home, *state.position_ned)`` gives back JSBSim's own lat/lon/alt. The flat ground is
   at down = 0 (home altitude) unless a ``ground_height`` hook says otherwise. The reported position is
   the centre of gravity, which rests ``config.rest_height_m`` above the ground when landed.
+- Input is validated before it reaches JSBSim (one NaN poisons its state for good). Should the state
+  still go non-finite, ``step`` raises :class:`SimulationDiverged` and keeps refusing until ``reset``.
 """
 
 from __future__ import annotations
@@ -156,6 +158,10 @@ class MultirotorConfig:
         return self.spin_min + (self.spin_max - self.spin_min) * r
 
 
+class SimulationDiverged(RuntimeError):
+    """JSBSim produced a non-finite state; only ``Multirotor.reset()`` brings the vehicle back."""
+
+
 class _JSBSimToLogging(jsbsim.FGLogger):
     """Routes JSBSim's errors to Python logging and drops everything else (the banner included)."""
 
@@ -245,6 +251,7 @@ class Multirotor:
         self._motor = [0.0, 0.0, 0.0, 0.0]  # lagged commands (rotor state)
         self._commands = np.zeros(4)
         self._wind = (0.0, 0.0, 0.0)
+        self._diverged = False
         self._t0 = 0.0  # clock = _t0 + _steps * dt: no float drift over long runs
         self._steps = 0
         self._state = VehicleState()
@@ -266,14 +273,14 @@ class Multirotor:
         self._n_yaw = n("external_reactions/yaw/magnitude-lbsft")
         self._n_wind = [n("atmosphere/wind-north-fps"), n("atmosphere/wind-east-fps"), n("atmosphere/wind-down-fps")]
         self._n_terrain = n("position/terrain-elevation-asl-ft")
-        self._n_lat = n("position/lat-geod-rad")
-        self._n_lon = n("position/long-gc-rad")
-        self._n_alt = n("position/h-sl-ft")
-        self._n_vel = [n("velocities/v-north-fps"), n("velocities/v-east-fps"), n("velocities/v-down-fps")]
-        self._n_euler = [n("attitude/phi-rad"), n("attitude/theta-rad"), n("attitude/psi-rad")]
-        self._n_rates = [n("velocities/p-rad_sec"), n("velocities/q-rad_sec"), n("velocities/r-rad_sec")]
-        self._n_force = [n("forces/fbx-total-lbs"), n("forces/fby-total-lbs"), n("forces/fbz-total-lbs")]
-        self._n_wow = n("gear/wow")
+        self._read_nodes = [n(name) for name in (
+            "position/lat-geod-rad", "position/long-gc-rad", "position/h-sl-ft",
+            "velocities/v-north-fps", "velocities/v-east-fps", "velocities/v-down-fps",
+            "attitude/phi-rad", "attitude/theta-rad", "attitude/psi-rad",
+            "velocities/p-rad_sec", "velocities/q-rad_sec", "velocities/r-rad_sec",
+            "forces/fbx-total-lbs", "forces/fby-total-lbs", "forces/fbz-total-lbs",
+            "forces/fbx-gear-lbs", "forces/fby-gear-lbs", "forces/fbz-gear-lbs",
+        )]
         self._n_mass = n("inertia/mass-slugs")
         self._ic = {
             key: n(f"ic/{key}")
@@ -397,6 +404,8 @@ class Multirotor:
         self._write_rotors()
         if not self.fdm.run_ic():
             raise RuntimeError("JSBSim run_ic failed")
+        self._diverged = False
+        self._accel_scale = LBF / (self._n_mass.get_double_value() * SLUG)  # lbf -> m/s^2 specific force
         self._n_terrain.set_double_value((self.home.alt_m - ground) / FT)
         if not airborne:
             for _ in range(int(round(0.1 / self.dt))):  # let the springs take the weight (no trim)
@@ -408,20 +417,27 @@ class Multirotor:
 
     def step(self, motor_commands: np.ndarray | Sequence[float], wind_ned: np.ndarray | None = None) -> VehicleState:
         """Advance one ``dt`` with ``motor_commands`` (4 values in 0..1) and wind (NED m/s, None = calm)."""
+        if self._diverged:
+            raise SimulationDiverged("the vehicle's JSBSim state diverged earlier; reset() it first")
         try:
-            c0, c1, c2, c3 = motor_commands
+            # Python floats from here on: numpy scalars would make every later operation ~5x slower.
+            c0, c1, c2, c3 = (motor_commands.tolist() if isinstance(motor_commands, np.ndarray)
+                              else map(float, motor_commands))
         except (TypeError, ValueError) as exc:
             raise ValueError(f"motor_commands must be 4 values, got {motor_commands!r}") from exc
         # Chained comparisons are False for NaN, so this also rejects NaN and inf.
         if not (0.0 <= c0 <= 1.0 and 0.0 <= c1 <= 1.0 and 0.0 <= c2 <= 1.0 and 0.0 <= c3 <= 1.0):
             raise ValueError(f"motor_commands must be finite and in [0, 1], got {motor_commands!r}")
         if wind_ned is not None:
-            wn, we, wd = wind_ned
+            try:
+                wn, we, wd = wind_ned.tolist() if isinstance(wind_ned, np.ndarray) else map(float, wind_ned)
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"wind_ned must be 3 values, got {wind_ned!r}") from exc
             if not (-MAX_WIND_MPS <= wn <= MAX_WIND_MPS and -MAX_WIND_MPS <= we <= MAX_WIND_MPS
                     and -MAX_WIND_MPS <= wd <= MAX_WIND_MPS):
                 raise ValueError(f"wind_ned must be finite and within +-{MAX_WIND_MPS} m/s, got {wind_ned!r}")
             if (wn, we, wd) != self._wind:
-                self._set_wind(float(wn), float(we), float(wd))
+                self._set_wind(wn, we, wd)
         elif self._wind != (0.0, 0.0, 0.0):
             self._set_wind(0.0, 0.0, 0.0)
         if self._ground_height is not None:
@@ -433,7 +449,7 @@ class Multirotor:
         for i, c in enumerate((c0, c1, c2, c3)):
             u = m[i]
             m[i] = u + (up if c > u else down) * (c - u)
-        self._commands = np.array((c0, c1, c2, c3), dtype=float)
+        self._commands = np.array((c0, c1, c2, c3))
         self._write_rotors()
         self.fdm.run()
         self._steps += 1
@@ -465,44 +481,42 @@ class Multirotor:
         self._n_yaw.set_double_value(self._yaw_lbfft_per_lbf * (t[0] + t[1] - t[2] - t[3]))
 
     def _read_state(self) -> VehicleState:
-        lat = self._n_lat.get_double_value()
-        dlon = self._n_lon.get_double_value() - self._lon0
+        # One pass over the cached nodes, one numpy buffer, and the state's vectors as views of it:
+        # about half the cost of building seven arrays.
+        (lat, lon, alt_ft, vn, ve, vd, phi, theta, psi, p, q, r,
+         fx, fy, fz, gx, gy, gz) = [node.get_double_value() for node in self._read_nodes]
+        if not math.isfinite(lat + lon + alt_ft + vn + ve + vd + phi + theta + psi + p + q + r + fx + fy + fz):
+            self._diverged = True
+            raise SimulationDiverged(f"JSBSim state is no longer finite at t={self.time_s:.4f} s; reset() the vehicle")
+        dlon = lon - self._lon0
         if dlon >= math.pi:
             dlon -= _TWO_PI
         elif dlon < -math.pi:
             dlon += _TWO_PI
-        alt_ft = self._n_alt.get_double_value()
-        phi = self._n_euler[0].get_double_value()
-        theta = self._n_euler[1].get_double_value()
-        psi = self._n_euler[2].get_double_value()
         yaw = psi - _TWO_PI if psi >= math.pi else psi
         hr, hp, hy = 0.5 * phi, 0.5 * theta, 0.5 * yaw
         cr, sr = math.cos(hr), math.sin(hr)
         cp, sp = math.cos(hp), math.sin(hp)
         cy, sy = math.cos(hy), math.sin(hy)
-        accel_scale = LBF / (self._n_mass.get_double_value() * SLUG)  # lbf -> m/s^2 of specific force
-        v = self._n_vel
-        w = self._n_rates
-        f = self._n_force
+        k = self._accel_scale
+        buf = np.array((
+            (lat - self._lat0) * self._r_north, dlon * self._r_east, self.home.alt_m - alt_ft * FT,
+            vn * FT, ve * FT, vd * FT,
+            phi, theta, yaw,
+            cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy,
+            p, q, r,
+            fx * k, fy * k, fz * k,
+        ))
         return VehicleState(
             time_s=self._t0 + self._steps * self.dt,
-            position_ned=np.array((
-                (lat - self._lat0) * self._r_north,
-                dlon * self._r_east,
-                self.home.alt_m - alt_ft * FT,
-            )),
-            velocity_ned=np.array((v[0].get_double_value() * FT, v[1].get_double_value() * FT,
-                                   v[2].get_double_value() * FT)),
-            euler=np.array((phi, theta, yaw)),
-            quaternion=np.array((
-                cr * cp * cy + sr * sp * sy,
-                sr * cp * cy - cr * sp * sy,
-                cr * sp * cy + sr * cp * sy,
-                cr * cp * sy - sr * sp * cy,
-            )),
-            body_rates=np.array((w[0].get_double_value(), w[1].get_double_value(), w[2].get_double_value())),
-            accel_body=np.array((f[0].get_double_value() * accel_scale, f[1].get_double_value() * accel_scale,
-                                 f[2].get_double_value() * accel_scale)),
-            on_ground=self._n_wow.get_double_value() > 0.5,
+            position_ned=buf[0:3],
+            velocity_ned=buf[3:6],
+            euler=buf[6:9],
+            quaternion=buf[9:13],
+            body_rates=buf[13:16],
+            accel_body=buf[16:19],
+            # gear/wow only counts BOGEY feet; the summed contact force also sees the STRUCTURE hubs.
+            on_ground=gx != 0.0 or gy != 0.0 or gz != 0.0,
             motor_outputs=self._commands,
         )

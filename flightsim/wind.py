@@ -83,14 +83,17 @@ class Wind:
             omega[axis] = w
             amp[axis] = np.sqrt(2.0 * power / power.sum())  # RMS of sum = 1
         rms = cfg.gust_amplitude_mps * np.array((1.0, 1.0, cfg.gust_vertical_fraction))
-        self._amp = amp * rms[:, None]
-        self._omega = omega
-        self._phase = rng.uniform(0.0, 2.0 * math.pi, (3, n))
+        phase = rng.uniform(0.0, 2.0 * math.pi, (3, n))
         heading = rng.uniform(0.0, 2.0 * math.pi, (3, n))
-        advection = max(cfg.speed_mps, MIN_ADVECTION_MPS)
-        k = omega / advection  # wavenumber, rad/m
-        self._kx = k * np.cos(heading)
-        self._ky = k * np.sin(heading)
+        k = omega / max(cfg.speed_mps, MIN_ADVECTION_MPS)  # wavenumber, rad/m
+        # One matrix for all 3n phases: phase_i = [w, -kx, -ky, phi]_i . [t, north, east, 1], and one
+        # block matrix summing the weighted sines per axis: two small matmuls per sample.
+        self._phase_matrix = np.stack(
+            (omega.ravel(), -(k * np.cos(heading)).ravel(), -(k * np.sin(heading)).ravel(), phase.ravel()), axis=1
+        )
+        self._amp_matrix = np.zeros((3, 3 * n))
+        for axis in range(3):
+            self._amp_matrix[axis, axis * n:(axis + 1) * n] = amp[axis] * rms[axis]
 
     def sample(self, time_s: float, position_ned: np.ndarray | tuple[float, float, float]) -> np.ndarray:
         """Air velocity (NED m/s) at ``time_s`` and ``position_ned`` (only north/east matter)."""
@@ -100,5 +103,4 @@ class Wind:
         north, east = float(position_ned[0]), float(position_ned[1])
         if not (math.isfinite(t) and math.isfinite(north) and math.isfinite(east)):
             raise ValueError(f"wind sample needs finite time and position, got {time_s!r}, {position_ned!r}")
-        arg = self._omega * t - self._kx * north - self._ky * east + self._phase
-        return self._steady + (self._amp * np.sin(arg)).sum(axis=1)
+        return self._steady + self._amp_matrix @ np.sin(self._phase_matrix @ np.array((t, north, east, 1.0)))

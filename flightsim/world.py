@@ -94,8 +94,9 @@ class World:
 
 def _check_commands(name: str, cmd: np.ndarray) -> None:
     try:
-        values = [float(c) for c in cmd]
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name}: motor commands must be 4 numbers, got {cmd!r}") from exc
-    if len(values) != 4 or not all(0.0 <= v <= 1.0 for v in values):
+        c0, c1, c2, c3 = cmd
+        ok = 0.0 <= c0 <= 1.0 and 0.0 <= c1 <= 1.0 and 0.0 <= c2 <= 1.0 and 0.0 <= c3 <= 1.0  # False for NaN
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
         raise ValueError(f"{name}: motor commands must be 4 finite values in [0, 1], got {cmd!r}")

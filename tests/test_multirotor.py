@@ -161,3 +161,28 @@ def test_motor_lag_is_first_order_and_asymmetric(quad: Multirotor) -> None:
     run(quad, [cfg.spin_min] * 4, cfg.motor_tau_up_s)
     down = hover_thrust - quad.motor_thrusts_n[0]
     assert 0.2 < down / hover_thrust < 0.55  # slower down: well under 63 % after tau_up
+
+
+def test_tipping_over_on_the_ground_stays_finite(quad: Multirotor) -> None:
+    # Skim the ground sideways at 3.6 m/s: the feet catch, it flips and must rest on its rotor hubs.
+    quad.reset((0.0, 0.0, -0.2), 0.0, airborne=True, velocity_ned=(-3.6, -1.2, 0.1))
+    state = run(quad, [quad.config.hover_throttle * 0.995] * 4, 4.0, np.array([-3.0, 0.0, 0.0]))
+    assert np.all(np.isfinite(state.position_ned))
+    assert state.on_ground
+    assert -0.3 < state.position_ned[2] < 0.05  # on the ground, not through it
+
+
+def test_divergence_is_detected_and_reset_recovers() -> None:
+    from flightsim.multirotor import SimulationDiverged
+
+    quad = Multirotor(MultirotorConfig(), dt=DT)  # its own: this test poisons JSBSim on purpose
+    quad.reset((0.0, 0.0, -10.0), 0.0, airborne=True)
+    quad.fdm["aero/linear/kx-lbs_fps"] = math.nan  # behind the wrapper's back
+    with pytest.raises(SimulationDiverged):
+        run(quad, [quad.config.hover_throttle] * 4, 0.01)
+    with pytest.raises(SimulationDiverged):
+        quad.step(np.full(4, 0.5))
+    quad.fdm["aero/linear/kx-lbs_fps"] = -0.01
+    quad.reset((0.0, 0.0, -10.0), 0.0, airborne=True)
+    state = run(quad, [quad.config.hover_throttle] * 4, 0.5)
+    assert np.allclose(state.position_ned, (0.0, 0.0, -10.0), atol=0.01)

@@ -96,6 +96,36 @@
       <brake_group>NONE</brake_group>
       <retractable>0</retractable>
     </contact>
+    <!-- Structure points at the rotor hubs so a vehicle that tips over or lands upside down rests on
+         its arms instead of falling through the ground (and JSBSim's state going NaN below it). -->
+    <contact type="STRUCTURE" name="hub_m1">
+      <location unit="M"> <x>-0.1768</x> <y>0.1768</y> <z>0</z> </location>
+      <static_friction>0.8</static_friction>
+      <dynamic_friction>0.5</dynamic_friction>
+      <spring_coeff unit="N/M">3000</spring_coeff>
+      <damping_coeff unit="N/M/SEC">60</damping_coeff>
+    </contact>
+    <contact type="STRUCTURE" name="hub_m2">
+      <location unit="M"> <x>0.1768</x> <y>-0.1768</y> <z>0</z> </location>
+      <static_friction>0.8</static_friction>
+      <dynamic_friction>0.5</dynamic_friction>
+      <spring_coeff unit="N/M">3000</spring_coeff>
+      <damping_coeff unit="N/M/SEC">60</damping_coeff>
+    </contact>
+    <contact type="STRUCTURE" name="hub_m3">
+      <location unit="M"> <x>-0.1768</x> <y>-0.1768</y> <z>0</z> </location>
+      <static_friction>0.8</static_friction>
+      <dynamic_friction>0.5</dynamic_friction>
+      <spring_coeff unit="N/M">3000</spring_coeff>
+      <damping_coeff unit="N/M/SEC">60</damping_coeff>
+    </contact>
+    <contact type="STRUCTURE" name="hub_m4">
+      <location unit="M"> <x>0.1768</x> <y>0.1768</y> <z>0</z> </location>
+      <static_friction>0.8</static_friction>
+      <dynamic_friction>0.5</dynamic_friction>
+      <spring_coeff unit="N/M">3000</spring_coeff>
+      <damping_coeff unit="N/M/SEC">60</damping_coeff>
+    </contact>
   </ground_reactions>
 
   <external_reactions>
