@@ -186,3 +186,39 @@ def test_divergence_is_detected_and_reset_recovers() -> None:
     quad.reset((0.0, 0.0, -10.0), 0.0, airborne=True)
     state = run(quad, [quad.config.hover_throttle] * 4, 0.5)
     assert np.allclose(state.position_ned, (0.0, 0.0, -10.0), atol=0.01)
+
+
+def test_moments_follow_the_configured_geometry() -> None:
+    cfg = MultirotorConfig(arm_length_m=0.3, yaw_torque_coeff_m=0.02)
+    quad = Multirotor(cfg, dt=DT)
+    ixx, izz = 0.029125, 0.055225  # iris.xml
+    for delta, axis, lever, inertia in (
+        ((-1, 1, 1, -1), "pdot", cfg.arm_length_m / math.sqrt(2.0), ixx),  # 2 and 3 on the left
+        ((1, 1, -1, -1), "rdot", cfg.yaw_torque_coeff_m, izz),
+    ):
+        quad.reset((0.0, 0.0, -20.0), 0.0, airborne=True)
+        run(quad, cfg.hover_throttle + 0.04 * np.asarray(delta, dtype=float), 0.2)  # motors settle
+        t = quad.motor_thrusts_n
+        moment = lever * float(np.dot(np.asarray(delta) > 0, t) - np.dot(np.asarray(delta) < 0, t))
+        measured = quad.fdm[f"accelerations/{axis}-rad_sec2"]
+        assert measured == pytest.approx(moment / inertia, rel=0.03)
+
+
+def test_ground_height_hook_sets_the_terrain() -> None:
+    def hill(north: float, east: float) -> float:
+        return 2.0 + 0.01 * north  # gentle slope, 2 m above home at the origin
+
+    quad = Multirotor(MultirotorConfig(), dt=DT, ground_height=hill)
+    quad.reset((10.0, 0.0, 0.0), 0.0, airborne=False)
+    state = run(quad, [0.0] * 4, 0.3)
+    assert state.on_ground
+    assert state.position_ned[2] == pytest.approx(-2.1 - quad.config.rest_height_m, abs=0.01)
+    with pytest.raises(ValueError):
+        quad.reset((0.0, 0.0, -1.0), 0.0, airborne=True)  # below the hill top
+
+
+def test_airborne_reset_with_velocity_and_wrapped_yaw(quad: Multirotor) -> None:
+    state = quad.reset((1.0, 2.0, -30.0), 3.5, airborne=True, velocity_ned=(2.0, -1.0, 0.5))
+    assert np.allclose(state.velocity_ned, (2.0, -1.0, 0.5), atol=1e-9)
+    assert state.yaw == pytest.approx(3.5 - 2 * math.pi)
+    assert np.array_equal(state.motor_outputs, np.full(4, quad.config.hover_throttle))
