@@ -16,11 +16,15 @@ Conventions (see also docs/ARCHITECTURE.md):
   the body clockwise seen from above (positive yaw), CW rotors (3, 4) counter-clockwise.
 - Wind enters as JSBSim's atmospheric wind (``atmosphere/wind-*-fps``); the model's linear drag acts
   on the air-relative body velocity, so a vehicle hovering in wind drifts downwind towards wind speed.
-- Position: local NED metres about ``home``, from JSBSim's geodetic latitude/longitude and altitude
-  above sea level through the same flat-earth formulas as :mod:`flightsim.geodesy`, so
-  ``ned_to_geodetic(home, *state.position_ned)`` gives back JSBSim's own lat/lon/alt. The flat ground is
-  at down = 0 (home altitude) unless a ``ground_height`` hook says otherwise. The reported position is
-  the centre of gravity, which rests ``config.rest_height_m`` above the ground when landed.
+- Position: local NED metres about ``home``, from JSBSim's geodetic latitude, longitude and altitude
+  (the altitude its terrain and contacts use) through the same flat-earth formulas as
+  :mod:`flightsim.geodesy` rather than an ECEF tangent plane: the flat ground is then exactly at
+  down = 0 (home altitude) everywhere, not curving away by d^2/2R, and
+  ``ned_to_geodetic(home, *state.position_ned)`` gives back JSBSim's own lat/lon/alt. A
+  ``ground_height`` hook raises the terrain under the vehicle (flat locally, updated every step). The
+  reported position is the centre of gravity, which rests ``config.rest_height_m`` above the ground
+  when landed. Arm length and mass come from the config; the inertia and the rotor-hub contacts are
+  the model file's (Iris).
 - Input is validated before it reaches JSBSim (one NaN poisons its state for good). Should the state
   still go non-finite, ``step`` raises :class:`SimulationDiverged` and keeps refusing until ``reset``.
 """
@@ -256,7 +260,8 @@ class Multirotor:
         self._steps = 0
         self._state = VehicleState()
         self.local_gravity_mps2 = GRAVITY
-        self._calibrate_gravity()
+        self._hsl_minus_geod_ft = 0.0
+        self._calibrate()
         self.reset((0.0, 0.0, 0.0), 0.0, airborne=False, time_s=0.0)
 
     # --- set-up -----------------------------------------------------------------------------------
@@ -274,7 +279,7 @@ class Multirotor:
         self._n_wind = [n("atmosphere/wind-north-fps"), n("atmosphere/wind-east-fps"), n("atmosphere/wind-down-fps")]
         self._n_terrain = n("position/terrain-elevation-asl-ft")
         self._read_nodes = [n(name) for name in (
-            "position/lat-geod-rad", "position/long-gc-rad", "position/h-sl-ft",
+            "position/lat-geod-rad", "position/long-gc-rad", "position/geod-alt-ft",
             "velocities/v-north-fps", "velocities/v-east-fps", "velocities/v-down-fps",
             "attitude/phi-rad", "attitude/theta-rad", "attitude/psi-rad",
             "velocities/p-rad_sec", "velocities/q-rad_sec", "velocities/r-rad_sec",
@@ -307,13 +312,22 @@ class Multirotor:
                            ("kp-lbsft_rps", k_ang), ("kq-lbsft_rps", k_ang), ("kr-lbsft_rps", k_ang)):
             n(f"aero/linear/{key}").set_double_value(value)
 
-    def _calibrate_gravity(self) -> None:
-        """Scale rotor thrust by JSBSim's local apparent gravity over standard gravity.
+    def _calibrate(self) -> None:
+        """Measure JSBSim's altitude offset and local gravity at home, once.
+
+        Altitude: JSBSim's terrain (and so its contacts) is referred to the geodetic altitude, which
+        differs from its h-sl by millimetres; the state uses the geodetic one so that the ground is at
+        exactly down = 0, and the initial condition (only settable as h-sl) is corrected by the offset.
+
+        Gravity: rotor thrust is scaled by JSBSim's local apparent gravity over standard gravity.
 
         JSBSim's rotating WGS-84 earth gives ~9.796 m/s^2 at CMAC, not 9.80665; without this the
         vehicle would climb at ``config.hover_throttle``. Thrusts are therefore in units of standard
         weight at home, which keeps ``config.hover_throttle`` and thrust-to-weight exact for any home.
         """
+        self.reset((0.0, 0.0, -10.0), 0.0, airborne=True)
+        self._hsl_minus_geod_ft = (self._node("position/h-sl-ft").get_double_value()
+                                   - self._node("position/geod-alt-ft").get_double_value())
         self.reset((0.0, 0.0, -10.0), 0.0, airborne=True)
         wdot = self._node("accelerations/wdot-ft_sec2").get_double_value() * FT
         g_local = wdot - float(self._state.accel_body[2])  # kinematic accel minus specific force
@@ -389,7 +403,7 @@ class Multirotor:
         ic["terrain-elevation-ft"].set_double_value((self.home.alt_m - ground) / FT)
         ic["lat-geod-rad"].set_double_value(lat)
         ic["long-gc-rad"].set_double_value(lon)
-        ic["h-sl-ft"].set_double_value(alt_m / FT)
+        ic["h-sl-ft"].set_double_value(alt_m / FT + self._hsl_minus_geod_ft)  # ic/geod-alt-ft is read-only
         ic["phi-rad"].set_double_value(0.0)
         ic["theta-rad"].set_double_value(0.0)
         ic["psi-true-rad"].set_double_value(yaw % _TWO_PI)

@@ -61,7 +61,7 @@ def test_on_ground_at_rest(quad: Multirotor) -> None:
     assert state.on_ground
     assert np.allclose(state.accel_body, (0.0, 0.0, -quad.local_gravity_mps2), atol=0.02)
     assert np.allclose(state.position_ned[:2], (5.0, 6.0), atol=1e-3)
-    assert state.position_ned[2] == pytest.approx(-quad.config.rest_height_m, abs=0.005)
+    assert state.position_ned[2] == pytest.approx(-quad.config.rest_height_m, abs=0.001)
     assert np.allclose(state.velocity_ned, 0.0, atol=1e-3)
     assert state.yaw == pytest.approx(-2.0, abs=1e-4)
 
@@ -136,7 +136,8 @@ def test_position_round_trips_through_geodesy(quad: Multirotor) -> None:
     lat, lon, alt = ned_to_geodetic(quad.home, *state.position_ned)
     assert lat == pytest.approx(quad.fdm["position/lat-geod-deg"], abs=1e-10)
     assert lon == pytest.approx(quad.fdm["position/long-gc-deg"], abs=1e-10)
-    assert alt == pytest.approx(quad.fdm["position/h-sl-meters"], abs=1e-6)
+    assert alt == pytest.approx(quad.fdm["position/geod-alt-ft"] * 0.3048, abs=1e-6)
+    assert -state.position_ned[2] == pytest.approx(quad.fdm["position/h-agl-ft"] * 0.3048, abs=1e-6)
     assert np.allclose(state.position_ned, (120.0, -80.0, -30.0), atol=1e-6)
 
 
@@ -222,3 +223,21 @@ def test_airborne_reset_with_velocity_and_wrapped_yaw(quad: Multirotor) -> None:
     assert np.allclose(state.velocity_ned, (2.0, -1.0, 0.5), atol=1e-9)
     assert state.yaw == pytest.approx(3.5 - 2 * math.pi)
     assert np.array_equal(state.motor_outputs, np.full(4, quad.config.hover_throttle))
+
+
+def test_takes_off_level_and_lands_softly(quad: Multirotor) -> None:
+    cfg = quad.config
+    quad.reset((0.0, 0.0, 0.0), 0.3, airborne=False)
+    state = run(quad, [cfg.command_for_thrust_fraction(0.7)] * 4, 1.0)
+    assert not state.on_ground
+    assert state.altitude_m > 1.0
+    assert np.all(np.abs(state.euler[:2]) < 1e-3)
+    # Sink onto the ground from 1 m below hover thrust (~0.9 m/s), then cut the motors.
+    quad.reset((0.0, 0.0, -1.0), 0.3, airborne=True)
+    state = run(quad, [cfg.command_for_thrust_fraction(0.95 * cfg.hover_thrust_fraction)] * 4, 3.5)
+    assert state.on_ground
+    state = run(quad, [0.0] * 4, 0.5)
+    assert state.on_ground
+    assert np.all(np.abs(state.euler[:2]) < 0.01)
+    assert np.allclose(state.velocity_ned, 0.0, atol=0.01)
+    assert state.position_ned[2] == pytest.approx(-cfg.rest_height_m, abs=0.001)
