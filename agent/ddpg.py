@@ -67,6 +67,7 @@ class DDPGConfig:
     buffer_size: int = 100_000
     learning_starts: int = 1_000  # transitions stored before the first update (not in the paper)
     updates_per_step: int = 1  # the paper updates once per environment step
+    update_every: int = 1  # ... every this many steps (an update costs ~10 ms on one core: trade for speed)
     reward_scale: float = 1.0  # rewards are multiplied by this inside the critic; Q is reported unscaled
     grad_clip_norm: float | None = None
     critic_weight_decay: float = 0.0
@@ -77,6 +78,14 @@ class DDPGConfig:
     ou_sigma_min: float = 0.0
     seed: int = 0
     torch_threads: int = 1  # 0 leaves torch's own setting alone
+
+    def __post_init__(self) -> None:
+        if not (0.0 <= self.gamma <= 1.0 and 0.0 < self.tau <= 1.0):
+            raise ValueError("gamma must be in [0, 1] and tau in (0, 1]")
+        if min(self.batch_size, self.buffer_size, self.updates_per_step, self.update_every) < 1:
+            raise ValueError("batch_size, buffer_size, updates_per_step and update_every must be >= 1")
+        if self.reward_scale <= 0:
+            raise ValueError("reward_scale must be > 0")
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "DDPGConfig":
@@ -185,8 +194,9 @@ class DDPG:
         return len(self.replay) >= max(self.config.batch_size, self.config.learning_starts)
 
     def train_step(self) -> dict[str, float] | None:
-        """``updates_per_step`` updates from replay once enough is stored; the last update's metrics."""
-        if not self.ready:
+        """Call once per environment step (after ``observe``): ``updates_per_step`` updates every
+        ``update_every`` steps once enough is stored. The last update's metrics, or None."""
+        if not self.ready or self.total_steps % self.config.update_every:
             return None
         metrics: dict[str, float] = {}
         for _ in range(self.config.updates_per_step):

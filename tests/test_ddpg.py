@@ -193,8 +193,21 @@ def test_absolute_value_error_hand_computed():
     assert err == pytest.approx(np.mean(np.abs(discounted_returns(b.rewards, 0.99) - q)))
 
 
+def test_train_step_waits_for_warm_up_and_honours_update_every():
+    agent = DDPG(DDPGConfig(batch_size=8, learning_starts=20, update_every=3, buffer_size=100))
+    obs = np.zeros((5, 8), dtype=np.float32)
+    done = []
+    for _ in range(30):
+        agent.observe(obs, np.zeros(4, dtype=np.float32), 1.0, obs, False)
+        done.append(agent.train_step() is not None)
+    assert [i + 1 for i, d in enumerate(done) if d] == [21, 24, 27, 30]
+    assert agent.updates == 4
+
+
 def test_config_round_trip_and_unknown_keys():
     cfg = DDPGConfig(actor_hidden=(64, 64))
     assert DDPGConfig.from_dict({**dataclasses.asdict(cfg), "actor_hidden": [64, 64]}) == cfg
     with pytest.raises(ValueError):
         DDPGConfig.from_dict({"gamma": 0.9, "lr": 1})
+    with pytest.raises(ValueError):
+        DDPGConfig(update_every=0)
