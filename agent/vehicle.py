@@ -400,11 +400,12 @@ class MavlinkVehicle:
                     self.mav.request_data_stream_send(sysid, 1, stream, max(1, int(round(hz))), 1)
 
     def set_message_interval(self, msg_id: int, hz: float, *, sysid: int | None = None,
-                             compid: int | None = None) -> int:
+                             compid: int | None = None, timeout_s: float | None = None,
+                             retries: int | None = None) -> int:
         """MAV_CMD_SET_MESSAGE_INTERVAL; returns the MAV_RESULT (0 = accepted). hz <= 0 stops it."""
         interval_us = -1 if hz <= 0 else int(round(1e6 / hz))
         return self.command(MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval_us, sysid=sysid, compid=compid,
-                            check=False)
+                            timeout_s=timeout_s, retries=retries, check=False)
 
     def _need_sysid(self) -> int:
         if self.sysid is None:

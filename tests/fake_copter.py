@@ -17,7 +17,8 @@ from agent.mavconn import connect
 
 class FakeCopter:
     def __init__(self, agent_port: int, *, sysid: int = 1, mode: int = 0, prearm_failure: str | None = None,
-                 has_position: bool = True, extra_heartbeats: bool = True, armable: bool = True) -> None:
+                 has_position: bool = True, extra_heartbeats: bool = True, armable: bool = True,
+                 camera: bool = True) -> None:
         self.conn = connect(f"udpout:127.0.0.1:{agent_port}", source_system=sysid, source_component=1)
         self.sysid = sysid
         self.mode = mode
@@ -26,6 +27,7 @@ class FakeCopter:
         self.has_position = has_position
         self.extra_heartbeats = extra_heartbeats
         self.armable = armable
+        self.camera = camera
         self.streaming = False
         self.frozen = threading.Event()
         self._stop = threading.Event()
@@ -72,13 +74,21 @@ class FakeCopter:
                 if self.has_position:
                     self.conn.mav.local_position_ned_send(ms, 1, 2, -10 if self.armed else 0, 0, 0, 0)
                     self.conn.mav.global_position_int_send(ms, 0, 0, 0, 10000 if self.armed else 0, 0, 0, 0, 0)
+                if self.camera:  # an onboard tracker on compid 100 that sees nothing
+                    nan = float("nan")
+                    self.conn.mav.srcComponent = 100
+                    self.conn.mav.camera_tracking_image_status_send(0, 0, 0, *([nan] * 7))
+                    self.conn.mav.srcComponent = 1
             msg = self.conn.recv_msg()
             if msg is None:
                 time.sleep(0.005)
                 continue
             if msg.get_type() == "COMMAND_LONG" and msg.target_system == self.sysid:
                 self.commands.append(msg.command)
-                self.conn.mav.command_ack_send(msg.command, self._answer(msg), 0, 0, msg.get_srcSystem(),
+                result = self._answer(msg)
+                if msg.target_component not in (0, 1):
+                    continue  # no such component: a real autopilot routes it and nobody answers
+                self.conn.mav.command_ack_send(msg.command, result, 0, 0, msg.get_srcSystem(),
                                                msg.get_srcComponent())
 
     def _answer(self, msg) -> int:

@@ -1,0 +1,154 @@
+"""Where the intruder's box comes from: the camera's onboard tracker, or frames + detector + filter.
+
+Both sources end in the same thing: a normalised box ``(x_low, y_low, x_high, y_high)`` in [0, 1]
+(``agent.observation``) or None when the intruder is not seen. They listen to every MAVLink message
+the vehicle reads (``vehicle.add_listener``) and are asked for the box once per control step.
+
+- ``TrackerSource``: CAMERA_TRACKING_IMAGE_STATUS from the camera component; asks for it with
+  SET_MESSAGE_INTERVAL at ``rate_hz`` (how MAVLink cameras are told a rate).
+- ``VisionSource``: image transmission protocol frames (``agent.frames.FrameReceiver``), the newest
+  frame of the step through the detector, then ``BoxFilter`` (the paper's filtered box).
+
+A box is used for at most ``max_age_steps`` steps without a fresh report; after that it is "not
+in view" (a camera that stopped talking must not freeze the last box into the observation).
+"""
+
+from __future__ import annotations
+
+import logging
+from typing import Any, Protocol
+
+from agent.frames import CAMERA_COMPID, Frame, FrameReceiver
+from agent.observation import Box, normalise_box
+from agent.tracker import TrackerReader
+
+log = logging.getLogger(__name__)
+
+MSG_CAMERA_TRACKING_IMAGE_STATUS = 275
+
+
+class BoxSource(Protocol):
+    def attach(self, vehicle: Any) -> None:
+        """Subscribe to the vehicle's messages and ask the camera to start."""
+
+    def reset(self) -> None:
+        """Forget what was seen (episode reset)."""
+
+    def box(self) -> Box | None:
+        """The box for this control step (call once per step)."""
+
+    def seen_anything(self) -> bool:
+        """Whether any camera report has arrived at all (for pre-flight checks)."""
+
+    def detach(self, vehicle: Any) -> None:
+        """Ask the camera to stop."""
+
+
+class TrackerSource:
+    def __init__(self, camera_sysid: int = 1, camera_compid: int = CAMERA_COMPID, rate_hz: float = 15.0,
+                 max_age_steps: int = 1, aspect: float = 4.0 / 3.0) -> None:
+        self.reader = TrackerReader(camera_sysid, camera_compid, aspect)
+        self.rate_hz = rate_hz
+        self.max_age_steps = max_age_steps
+        self._last_count = 0
+        self._age = 0
+        self._box: Box | None = None
+
+    def attach(self, vehicle: Any) -> None:
+        vehicle.add_listener(self.reader.handle)
+        try:
+            result = vehicle.set_message_interval(MSG_CAMERA_TRACKING_IMAGE_STATUS, self.rate_hz,
+                                                  sysid=self.reader.camera_sysid or 1,
+                                                  compid=self.reader.camera_compid or CAMERA_COMPID,
+                                                  timeout_s=0.5, retries=1)
+            if result != 0:
+                log.warning("camera refused a tracker rate of %.0f Hz (result %d); using whatever it sends",
+                            self.rate_hz, result)
+        except Exception as exc:  # a camera without the command still may stream on its own
+            log.warning("camera did not answer SET_MESSAGE_INTERVAL for the tracker: %s", exc)
+
+    def reset(self) -> None:
+        self.reader.reset()
+        self._last_count = self.reader.count
+        self._age = 0
+        self._box = None
+
+    def box(self) -> Box | None:
+        if self.reader.count != self._last_count:
+            self._last_count = self.reader.count
+            self._age = 0
+            latest = self.reader.latest
+            self._box = latest.box if latest is not None else None
+        else:
+            self._age += 1
+            if self._age > self.max_age_steps:
+                self._box = None
+        return self._box
+
+    def seen_anything(self) -> bool:
+        return self.reader.count > 0
+
+    def detach(self, vehicle: Any) -> None:
+        try:
+            vehicle.set_message_interval(MSG_CAMERA_TRACKING_IMAGE_STATUS, 0, sysid=self.reader.camera_sysid or 1,
+                                         compid=self.reader.camera_compid or CAMERA_COMPID, timeout_s=0.3,
+                                         retries=0)
+        except Exception:  # leaving: best effort
+            pass
+
+
+class VisionSource:
+    """Frames over MAVLink -> detector -> BoxFilter. ``detector`` has ``detect(rgb) -> [Detection]``."""
+
+    def __init__(self, detector: Any, *, camera_sysid: int = 1, camera_compid: int = CAMERA_COMPID,
+                 jpg_quality: int = 75, max_age_steps: int = 1, box_filter: Any = None) -> None:
+        from agent.vision.box_filter import BoxFilter  # vision pieces only when frames are used
+
+        self.detector = detector
+        self.receiver = FrameReceiver(camera_sysid, camera_compid, jpg_quality=jpg_quality)
+        self.filter = box_filter if box_filter is not None else BoxFilter()
+        self.max_age_steps = max_age_steps
+        self._age = 0
+        self._box: Box | None = None
+        self._last_index: int | None = None
+        self.frames_processed = 0
+        self.last_frame: Frame | None = None
+        self.last_detections: list = []
+
+    def attach(self, vehicle: Any) -> None:
+        vehicle.add_listener(self.receiver.handle)
+        self.receiver.start(vehicle.mav)
+
+    def reset(self) -> None:
+        self.receiver.reset()
+        self.filter.reset()
+        self._age = 0
+        self._box = None
+        self._last_index = None
+
+    def box(self) -> Box | None:
+        frames = self.receiver.pop_frames()
+        if not frames:
+            self._age += 1
+            if self._age > self.max_age_steps:
+                self._box = None
+            return self._box
+        frame = frames[-1]  # only the newest frame is worth a detector pass
+        gap = 1 if self._last_index is None else max(1, frame.index - self._last_index)
+        self._last_index = frame.index
+        self.last_frame = frame
+        self.last_detections = self.detector.detect(frame.image)
+        filtered = self.filter.update(self.last_detections, dt=float(gap))
+        self.frames_processed += 1
+        self._age = 0
+        self._box = None if filtered is None else normalise_box(filtered.box_px, frame.width, frame.height)
+        return self._box
+
+    def seen_anything(self) -> bool:
+        return self.receiver.stats.completed > 0
+
+    def detach(self, vehicle: Any) -> None:
+        try:
+            self.receiver.stop(vehicle.mav)
+        except Exception:
+            pass

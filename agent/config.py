@@ -1,0 +1,86 @@
+"""Command-line options shared by ``chase train`` and ``chase eval``, and opening the environment.
+
+Either ``--connect URL`` to a simulator already running in lockstep, or (default) a ``chase sitl``
+child process on instance ``-I N`` started and stopped around the run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import logging
+from pathlib import Path
+from typing import Iterator
+
+from agent.action import ActionScale
+from agent.env import ChaseEnv, EnvConfig
+from agent.reward import RewardConfig
+from agent.sitl_process import SitlOptions, SitlProcess
+
+log = logging.getLogger(__name__)
+
+
+def add_env_arguments(parser: argparse.ArgumentParser) -> None:
+    g = parser.add_argument_group("simulator and environment")
+    g.add_argument("--connect", metavar="URL", default=None,
+                   help="MAVLink URL of a SITL already running in lockstep (e.g. udpin:127.0.0.1:14550); "
+                        "default: start `chase sitl --lockstep` for the run")
+    g.add_argument("-I", "--instance", type=int, default=0,
+                   help="SITL instance N when it is started for you (ports 5760+10N, 14550+10N)")
+    g.add_argument("--mission", default=None, help="intruder mission file passed to the SITL")
+    g.add_argument("--sitl-arg", action="append", default=[], metavar="ARG",
+                   help="extra argument for `chase sitl` (repeatable, e.g. --sitl-arg=--wind=3)")
+    g.add_argument("--sysid", type=int, default=1, help="the chaser's MAVLink system id")
+    g.add_argument("--source", choices=("tracker", "vision"), default="tracker",
+                   help="observation source: the camera's onboard tracker, or frames + detector")
+    g.add_argument("--detector", default=None, help="vision: detector weights (default: the shipped one)")
+    g.add_argument("--control-period", type=float, default=0.1, help="seconds of simulated time per step")
+    g.add_argument("--action-scale", choices=("default", "paper"), default="default",
+                   help="action limits: default (8/3/3 m/s, 90 deg/s) or paper (1 m/s, 1 rad/s)")
+    g.add_argument("--max-steps", type=int, default=750, help="steps per episode (time limit)")
+
+
+def env_config_from_args(args: argparse.Namespace, url: str) -> EnvConfig:
+    return EnvConfig(
+        url=url,
+        sysid=args.sysid,
+        source=args.source,
+        detector_weights=args.detector,
+        control_period_s=args.control_period,
+        action_scale=ActionScale.preset(args.action_scale),
+        reward=RewardConfig(max_steps=args.max_steps),
+    )
+
+
+@contextlib.contextmanager
+def open_env(args: argparse.Namespace, run_dir: Path | None = None, config: EnvConfig | None = None) -> Iterator[ChaseEnv]:
+    """The environment for a run: connected to ``--connect`` or to a SITL started for it."""
+    sitl: SitlProcess | None = None
+    if args.connect:
+        url = args.connect
+    else:
+        camera = "tracker" if args.source == "tracker" else "frames"
+        log_path = (run_dir / "sitl.log") if run_dir is not None else None
+        sitl = SitlProcess(SitlOptions(instance=args.instance, camera=camera, mission=args.mission,
+                                       extra=list(args.sitl_arg), log_path=log_path))
+        url = sitl.url
+    cfg = config or env_config_from_args(args, url)
+    cfg.url = url
+    env = None
+    try:
+        env = ChaseEnv(cfg)  # binds the UDP port before the SITL starts sending to it
+        if sitl is not None:
+            sitl.start()
+        try:
+            env.connect()
+        except Exception:
+            if sitl is not None:
+                sitl.check_alive()  # a SITL that died says why
+            raise
+        env.sitl = sitl
+        yield env
+    finally:
+        if env is not None:
+            env.close()
+        if sitl is not None:
+            sitl.stop()

@@ -1,0 +1,234 @@
+"""``ChaseEnv``: the paper's chase as a Gymnasium environment, over MAVLink only.
+
+- Observation: (5, 8) float32 from ``agent.observation`` (box normalised to the image, the chaser's
+  heading-frame velocity over the action limits, relative yaw over pi; 5 steps stacked).
+- Action: (4,) in [-1, 1] -> forward, lateral, vertical velocity and yaw rate (``agent.action``),
+  sent each step as one SET_POSITION_TARGET_LOCAL_NED in MAV_FRAME_BODY_OFFSET_NED.
+- Reward and ends: ``agent.reward`` (R_align + R_track + P; terminated after 50 steps out of view
+  with -200; truncated at 750 steps). Ground truth for the collision penalty and ``info`` comes
+  from the intruder's own telemetry (sysid 2), never from the observation.
+- Also terminated (``info["failure"]``) when the chaser leaves GUIDED or disarms (failsafe, crash).
+- Time: in lockstep one step = CMD_ADVANCE(control period, default 100 ms of simulated time), and
+  the step's messages (telemetry, tracker reports, frames) all arrive before its ack, so a seed
+  gives the same episode every time. Without lockstep a step waits for the next wall-clock tick.
+- Reset: CMD_RESET(seed, airborne): the simulator's mission player draws the start poses (-5..5 m
+  per axis) and the intruder's speed (1-5 m/s) from the seed; then one control period is simulated
+  so the first observation is fresh.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from agent import mavlink_numbers as wc
+from agent.action import ACTION_DIM, ActionScale, clip_action, scale_action
+from agent.boxsource import BoxSource, TrackerSource, VisionSource
+from agent.observation import HISTORY, STEP_SIZE, ObservationBuilder, observation_bounds
+from agent.reward import EpisodeRewards, RewardConfig, align_error
+from agent.vehicle import MavlinkVehicle, Telemetry, VehicleConfig, VehicleError, VehicleTimeout
+
+log = logging.getLogger(__name__)
+
+EARTH_RADIUS_M = 6_378_137.0
+
+
+@dataclass
+class EnvConfig:
+    url: str = "udpin:0.0.0.0:14550"
+    sysid: int | None = wc.CHASER_SYSID
+    intruder_sysid: int = wc.INTRUDER_SYSID
+    control_period_s: float = 0.1  # simulated seconds per step (the paper's ROS loop ran slower)
+    lockstep: bool = True
+    airborne_reset: bool = True
+    source: str = "tracker"  # "tracker" (CAMERA_TRACKING_IMAGE_STATUS) or "vision" (frames + detector)
+    action_scale: ActionScale = field(default_factory=ActionScale)
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    telemetry_hz: float | None = None  # None: one report per control period
+    tracker_hz: float = 15.0
+    jpg_quality: int = 75
+    detector_weights: str | None = None  # vision: None = the shipped detector
+    camera_sysid: int = wc.CHASER_SYSID
+    camera_compid: int = wc.CAMERA_COMPID
+    connect_timeout_s: float = 20.0
+    max_box_age_steps: int = 1
+    reset_settle_steps: int = 1  # control periods simulated after CMD_RESET before the first observation
+
+    def __post_init__(self) -> None:
+        if self.source not in ("tracker", "vision"):
+            raise ValueError(f"source must be 'tracker' or 'vision', got {self.source!r}")
+        if not 0.001 <= self.control_period_s <= 10:
+            raise ValueError(f"control period must be in 1 ms..10 s, got {self.control_period_s}")
+
+
+def relative_ned(chaser: Telemetry, intruder: Telemetry) -> np.ndarray | None:
+    """Intruder minus chaser in NED metres: from GLOBAL_POSITION_INT when both have it (robust to
+    two EKF origins), else from LOCAL_POSITION_NED (our simulator shares one origin)."""
+    if None not in (chaser.lat_deg, intruder.lat_deg, chaser.alt_amsl_m, intruder.alt_amsl_m):
+        lat0 = math.radians(chaser.lat_deg)
+        dn = math.radians(intruder.lat_deg - chaser.lat_deg) * EARTH_RADIUS_M
+        de = math.radians(intruder.lon_deg - chaser.lon_deg) * EARTH_RADIUS_M * math.cos(lat0)
+        return np.array([dn, de, chaser.alt_amsl_m - intruder.alt_amsl_m])
+    if chaser.position_ned is not None and intruder.position_ned is not None:
+        return intruder.position_ned - chaser.position_ned
+    return None
+
+
+def make_source(cfg: EnvConfig, detector: Any = None) -> BoxSource:
+    if cfg.source == "tracker":
+        aspect = 4.0 / 3.0
+        return TrackerSource(cfg.camera_sysid, cfg.camera_compid, cfg.tracker_hz, cfg.max_box_age_steps, aspect)
+    if detector is None:
+        from agent.vision.cnn_detector import CnnDetector
+
+        detector = CnnDetector(cfg.detector_weights)
+    return VisionSource(detector, camera_sysid=cfg.camera_sysid, camera_compid=cfg.camera_compid,
+                        jpg_quality=cfg.jpg_quality, max_age_steps=cfg.max_box_age_steps)
+
+
+class ChaseEnv(gym.Env):
+    metadata = {"render_modes": []}
+
+    def __init__(self, config: EnvConfig | None = None, *, vehicle: MavlinkVehicle | None = None,
+                 detector: Any = None) -> None:
+        super().__init__()
+        self.config = cfg = config or EnvConfig()
+        low, high = observation_bounds(HISTORY)
+        self.observation_space = gym.spaces.Box(low, high, shape=(HISTORY, STEP_SIZE), dtype=np.float32)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(ACTION_DIM,), dtype=np.float32)
+        self._period_ms = int(round(cfg.control_period_s * 1000))
+        self._owns_vehicle = vehicle is None
+        self.vehicle = vehicle or MavlinkVehicle(config=VehicleConfig(
+            url=cfg.url, sysid=cfg.sysid, intruder_sysid=cfg.intruder_sysid, lockstep=cfg.lockstep,
+            lockstep_step_ms=self._period_ms, heartbeat_timeout_s=cfg.connect_timeout_s))
+        self.builder = ObservationBuilder(cfg.action_scale, HISTORY)
+        self.rewards = EpisodeRewards(cfg.reward)
+        self.source = make_source(cfg, detector)
+        self._connected = False
+        self._obs: np.ndarray | None = None
+        self._next_tick = 0.0
+        self.episode_seed: int | None = None
+        self.sitl: Any = None  # the SITL child process when one was started for this env
+
+    # -- connection -------------------------------------------------------------------------------
+    def connect(self) -> None:
+        """Find the chaser and the intruder, ask for telemetry and camera reports (idempotent)."""
+        if self._connected:
+            return
+        v, cfg = self.vehicle, self.config
+        if v.telemetry is None:
+            v.wait_heartbeat()
+        hz = cfg.telemetry_hz or 1.0 / cfg.control_period_s
+        if v.intruder is None:
+            try:
+                v.wait_intruder(timeout_s=5.0)
+            except VehicleTimeout:
+                log.warning("no intruder heartbeat (sysid %d): no ground truth, distance unknown", cfg.intruder_sysid)
+        v.request_streams(hz)
+        self.source.attach(v)
+        self._connected = True
+
+    # -- Gymnasium API ----------------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        self.connect()
+        options = options or {}
+        cfg, v = self.config, self.vehicle
+        if "sim_seed" in options:
+            sim_seed = int(options["sim_seed"])
+        elif seed is not None:
+            sim_seed = int(seed) % (wc.MAX_SEED + 1)
+        else:
+            sim_seed = int(self.np_random.integers(0, wc.MAX_SEED + 1))
+        self.episode_seed = sim_seed
+        if cfg.lockstep:
+            v.reset(sim_seed, airborne=bool(options.get("airborne", cfg.airborne_reset)))
+        self.source.reset()
+        self.rewards.reset()
+        for _ in range(max(1, cfg.reset_settle_steps)):
+            self._wait_one_period()
+        t = v.telemetry
+        for _ in range(20):  # telemetry may lag the reset by a report interval
+            if t.velocity_ned is not None and t.attitude is not None:
+                break
+            self._wait_one_period()
+        if t.velocity_ned is None or t.attitude is None:
+            raise VehicleError("no ATTITUDE/LOCAL_POSITION_NED from the chaser after reset")
+        box = self.source.box()
+        self._obs = self.builder.reset(box, t.velocity_ned, t.yaw)
+        return self._obs, self._info(box, self.distance_m(), None)
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
+        if self._obs is None:
+            raise RuntimeError("call reset() before step()")
+        a = clip_action(action)
+        cmd = scale_action(a, self.config.action_scale)
+        v = self.vehicle
+        v.send_velocity_body(cmd.forward_mps, cmd.right_mps, cmd.down_mps, cmd.yaw_rate_rads)
+        self._wait_one_period()
+        t = v.telemetry
+        box = self.source.box()
+        distance = self.distance_m()
+        outcome = self.rewards.step(box, distance)
+        vel = t.velocity_ned if t.velocity_ned is not None else np.zeros(3)
+        self._obs = self.builder.step(box, vel, t.yaw if t.yaw is not None else 0.0)
+        failure = v.flight_problem()
+        terminated = outcome.terminated or failure is not None
+        truncated = outcome.truncated and not terminated
+        info = self._info(box, distance, outcome)
+        info["failure"] = failure
+        return self._obs, float(outcome.terms.total), bool(terminated), bool(truncated), info
+
+    def close(self) -> None:
+        if self._owns_vehicle:
+            try:
+                self.source.detach(self.vehicle)
+            finally:
+                self.vehicle.close()
+        super().close()
+
+    # -- pieces -----------------------------------------------------------------------------------
+    def _wait_one_period(self) -> None:
+        v = self.vehicle
+        if self.config.lockstep:
+            v.advance(self._period_ms)
+            return
+        now = time.monotonic()
+        self._next_tick = max(self._next_tick + self.config.control_period_s, now)
+        v.pump(max(0.0, self._next_tick - now))
+        v.check_link()
+
+    def distance_m(self) -> float | None:
+        rel = self.relative_position()
+        return None if rel is None else float(np.linalg.norm(rel))
+
+    def relative_position(self) -> np.ndarray | None:
+        if self.vehicle.intruder is None or self.vehicle.telemetry is None:
+            return None
+        return relative_ned(self.vehicle.telemetry, self.vehicle.intruder)
+
+    def _info(self, box: Any, distance: float | None, outcome: Any) -> dict[str, Any]:
+        v = self.vehicle
+        t, it = v.telemetry, v.intruder
+        info: dict[str, Any] = {
+            "seed": self.episode_seed,
+            "sim_time_s": None if v.sim_time_ms is None else v.sim_time_ms / 1000.0,
+            "box": box,
+            "in_view": box is not None,
+            "centring_error": None if box is None else align_error(box),
+            "distance_m": distance,
+            "chaser_position_ned": None if t is None or t.position_ned is None else t.position_ned.copy(),
+            "intruder_position_ned": None if it is None or it.position_ned is None else it.position_ned.copy(),
+            "true_box": None,  # the simulator does not publish the true box over MAVLink (yet)
+        }
+        if outcome is not None:
+            terms = outcome.terms
+            info.update(step=outcome.step, steps_out_of_view=outcome.steps_out_of_view, align=terms.align,
+                        track=terms.track, penalty=terms.penalty, collision=terms.collision, lost=terms.lost)
+        return info

@@ -1,0 +1,237 @@
+"""``chase eval``: fly a policy for N episodes (or one endurance episode) and report the paper's metrics.
+
+Per episode: tracked (all ``--max-steps`` steps without the 50-step loss of sight, and no failsafe),
+the fraction of steps with the intruder in view, the mean centring error of the box (0 = centre,
+1 = corner; ``agent.reward.align_error``) over in-view steps, the mean true distance (ground truth
+from the intruder's telemetry), and collision steps (true distance <= 0.5 m).
+
+The summary (printed, and ``--json FILE``) has the keys ``episodes``, ``tracked``,
+``tracked_fraction``, ``mean_in_view_fraction``, ``mean_centring_error``, ``mean_distance_m``,
+``collisions`` (episodes with at least one collision step), ``collision_steps``, ``lost``,
+``failures``, ``mean_total_reward``, ``mean_steps``, plus the settings. Episode i of ``--seed S`` uses
+simulator seed ``eval_seed(S, i)``, the same for every policy, so policies are compared on the same
+starts and intruder speeds.
+
+``--endurance N``: one episode of up to N steps (it still ends if the intruder is lost for 50 steps),
+writing ``endurance_steps.csv`` per step (align/track rewards, positions) for the paper's figure.
+``--out RUN`` writes ``eval.csv`` and ``eval_steps.csv`` (``agent.logging_utils``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import math
+import sys
+import time
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agent import mavlink_numbers as wc
+from agent.action import ActionScale
+from agent.config import add_env_arguments, env_config_from_args, open_env
+from agent.logging_utils import (ENDURANCE_STEPS_CSV, EVAL_COLUMNS, EVAL_CSV, EVAL_STEPS_CSV, STEP_COLUMNS,
+                                 CsvLogger)
+
+log = logging.getLogger(__name__)
+
+
+def eval_seed(seed: int, episode: int) -> int:
+    """Simulator seed of evaluation episode ``episode`` (disjoint stride from ``agent.train.train_seed``)."""
+    return (seed * 7_919 + 8_000_000 + episode) % (wc.MAX_SEED + 1)
+
+
+@dataclass
+class EpisodeResult:
+    seed: int
+    steps: int = 0
+    total_reward: float = 0.0
+    align: float = 0.0
+    track: float = 0.0
+    penalty: float = 0.0
+    in_view_steps: int = 0
+    centring: list[float] = field(default_factory=list)
+    distances: list[float] = field(default_factory=list)
+    collision_steps: int = 0
+    lost: bool = False
+    failure: str | None = None
+    truncated: bool = False
+    abs_value_error: float = math.nan
+
+    @property
+    def tracked(self) -> bool:
+        return self.truncated and not self.lost and self.failure is None
+
+    @property
+    def in_view_fraction(self) -> float:
+        return self.in_view_steps / self.steps if self.steps else 0.0
+
+    @property
+    def mean_centring_error(self) -> float:
+        return float(np.mean(self.centring)) if self.centring else math.nan
+
+    @property
+    def mean_distance_m(self) -> float:
+        return float(np.mean(self.distances)) if self.distances else math.nan
+
+    def row(self, episode: int, wall_s: float) -> dict[str, Any]:
+        return {"episode": episode, "steps": self.steps, "total_reward": self.total_reward, "align": self.align,
+                "track": self.track, "penalty": self.penalty, "abs_value_error": self.abs_value_error,
+                "tracked": self.tracked, "mean_distance_m": self.mean_distance_m,
+                "in_view_fraction": self.in_view_fraction, "collisions": self.collision_steps, "wall_s": wall_s}
+
+
+def run_episode(env: Any, policy: Any, sim_seed: int, *, episode: int = 0, step_log: CsvLogger | None = None,
+                value_fn: Any = None) -> EpisodeResult:
+    """Fly ``policy`` greedily for one episode; ``value_fn(obs, act, rewards, bootstrap)`` for the value error."""
+    res = EpisodeResult(sim_seed)
+    obs, info = env.reset(options={"sim_seed": sim_seed})
+    policy.reset()
+    observations, actions, rewards = [], [], []
+    terminated = truncated = False
+    while not (terminated or truncated):
+        action = policy.act(obs)
+        if value_fn is not None:
+            observations.append(obs)
+            actions.append(action)
+        obs, reward, terminated, truncated, info = env.step(action)
+        rewards.append(reward)
+        res.steps += 1
+        res.total_reward += reward
+        res.align += info["align"]
+        res.track += info["track"]
+        res.penalty += info["penalty"]
+        if info["in_view"]:
+            res.in_view_steps += 1
+            res.centring.append(info["centring_error"])
+        if info["distance_m"] is not None:
+            res.distances.append(info["distance_m"])
+        res.collision_steps += int(info["collision"])
+        if step_log is not None:
+            c = info["chaser_position_ned"]
+            i = info["intruder_position_ned"]
+            step_log.write({
+                "episode": episode, "step": info["step"], "time_s": info["sim_time_s"],
+                "chaser_n": None if c is None else c[0], "chaser_e": None if c is None else c[1],
+                "chaser_d": None if c is None else c[2], "intruder_n": None if i is None else i[0],
+                "intruder_e": None if i is None else i[1], "intruder_d": None if i is None else i[2],
+                "in_view": info["in_view"], "align": info["align"], "track": info["track"],
+                "penalty": info["penalty"], "reward": reward, "distance_m": info["distance_m"],
+            })
+    res.lost = bool(info.get("lost"))
+    res.failure = info.get("failure")
+    res.truncated = bool(truncated)
+    if value_fn is not None and rewards:
+        res.abs_value_error = value_fn(np.array(observations), np.array(actions), np.array(rewards))
+    return res
+
+
+def summarise(results: list[EpisodeResult]) -> dict[str, Any]:
+    def mean(values: list[float]) -> float | None:
+        vals = [v for v in values if v is not None and math.isfinite(v)]
+        return float(np.mean(vals)) if vals else None
+
+    n = len(results)
+    return {
+        "episodes": n,
+        "tracked": sum(r.tracked for r in results),
+        "tracked_fraction": (sum(r.tracked for r in results) / n) if n else None,
+        "mean_in_view_fraction": mean([r.in_view_fraction for r in results]),
+        "mean_centring_error": mean([r.mean_centring_error for r in results]),
+        "mean_distance_m": mean([r.mean_distance_m for r in results]),
+        "collisions": sum(r.collision_steps > 0 for r in results),
+        "collision_steps": sum(r.collision_steps for r in results),
+        "lost": sum(r.lost for r in results),
+        "failures": sum(r.failure is not None for r in results),
+        "mean_total_reward": mean([r.total_reward for r in results]),
+        "mean_steps": mean([float(r.steps) for r in results]),
+        "mean_abs_value_error": mean([r.abs_value_error for r in results]),
+    }
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--policy", default="shipped", help="shipped | pid | PATH to a DDPG checkpoint")
+    parser.add_argument("--episodes", type=int, default=500)
+    parser.add_argument("--seed", type=int, default=0, help="evaluation seed (same seeds for every policy)")
+    parser.add_argument("--json", type=Path, default=None, metavar="FILE", help="write the summary as JSON")
+    parser.add_argument("--out", type=Path, default=None, help="run folder for eval.csv / eval_steps.csv")
+    parser.add_argument("--endurance", type=int, default=None, metavar="STEPS",
+                        help="one endurance episode of up to STEPS steps instead (writes endurance_steps.csv)")
+    parser.add_argument("--no-progress", action="store_true")
+    add_env_arguments(parser)
+
+
+def load_policy_and_settings(spec: str, args: argparse.Namespace) -> tuple[Any, ActionScale | None]:
+    """The policy, and the action scale it was trained with (from checkpoint metadata), if known."""
+    from agent.policy import load_policy
+
+    policy = load_policy(spec, torch_threads=1)
+    meta = getattr(policy, "metadata", None) or {}
+    scale = ActionScale(**meta["action_scale"]) if "action_scale" in meta else None
+    return policy, scale
+
+
+def run(args: argparse.Namespace) -> int:
+    from agent.policy import PolicyNotFound
+
+    try:
+        policy, trained_scale = load_policy_and_settings(args.policy, args)
+    except (PolicyNotFound, ValueError) as exc:
+        log.error("%s", exc)
+        return 2
+    endurance = args.endurance is not None
+    steps = args.endurance if endurance else args.max_steps
+    cfg = env_config_from_args(args, args.connect or "")
+    cfg.reward = replace(cfg.reward, max_steps=steps)
+    if trained_scale is not None and args.action_scale == "default" and trained_scale != cfg.action_scale:
+        log.info("using the action scale the policy was trained with: %s", trained_scale)
+        cfg.action_scale = trained_scale
+    value_fn = None
+    if hasattr(policy, "agent"):
+        value_fn = lambda o, a, r: policy.agent.episode_value_error(o, a, r)  # noqa: E731
+    episodes = 1 if endurance else args.episodes
+    from tqdm import tqdm
+
+    out: Path | None = args.out
+    started = time.monotonic()
+    results: list[EpisodeResult] = []
+    eval_log = step_log = None
+    with open_env(args, out, cfg) as env:
+        try:
+            if out is not None or endurance:
+                folder = out or Path(".")
+                step_log = CsvLogger(folder / (ENDURANCE_STEPS_CSV if endurance else EVAL_STEPS_CSV), STEP_COLUMNS)
+                if not endurance:
+                    eval_log = CsvLogger(folder / EVAL_CSV, EVAL_COLUMNS)
+            bar = tqdm(range(episodes), unit="ep", disable=args.no_progress or endurance, dynamic_ncols=True)
+            for i in bar:
+                res = run_episode(env, policy, eval_seed(args.seed, i), episode=i + 1, step_log=step_log,
+                                  value_fn=value_fn)
+                results.append(res)
+                if eval_log is not None:
+                    eval_log.write(res.row(i + 1, time.monotonic() - started))
+                tracked = sum(r.tracked for r in results)
+                bar.set_postfix(tracked=f"{tracked}/{len(results)}", reward=f"{res.total_reward:.0f}")
+        finally:
+            for logger in (eval_log, step_log):
+                if logger is not None:
+                    logger.close()
+    wall = time.monotonic() - started
+    summary = summarise(results)
+    total_steps = sum(r.steps for r in results)
+    summary.update(policy=args.policy, seed=args.seed, source=args.source, control_period_s=args.control_period,
+                   max_steps=steps, action_scale=asdict(cfg.action_scale), wall_s=wall,
+                   steps_per_s=total_steps / wall if wall > 0 else None, endurance=endurance)
+    if endurance:
+        summary["endurance_steps"] = results[0].steps
+    text = json.dumps(summary, indent=2)
+    sys.stdout.write(text + "\n")  # the command's result, for scripts and people
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(text + "\n")
+    return 0
+

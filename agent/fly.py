@@ -1,0 +1,205 @@
+"""``chase fly``: fly a chaser policy in real time against any MAVLink vehicle (SITL or hardware).
+
+No simulator commands are used: only what a companion computer sends to ArduCopter (streams,
+GUIDED, arming, NAV_TAKEOFF, body-frame velocity + yaw-rate setpoints). Before anything moves the
+vehicle is checked, and the command refuses to start (exit code 2, the reason logged) when:
+
+- no ArduPilot copter heartbeat arrives (wrong URL, vehicle off);
+- the vehicle reports a critical/failsafe state (HEARTBEAT system_status CRITICAL/EMERGENCY);
+- no position estimate arrives (LOCAL_POSITION_NED + ATTITUDE), so GUIDED cannot fly;
+- it is not in GUIDED and ``--no-mode-change`` forbids switching, or the mode change is refused;
+- the camera sends nothing (no tracker reports / frames);
+- it is disarmed and ``--no-arm`` is given, or arming is refused (the PreArm reasons are quoted).
+
+While flying, a mode change away from GUIDED (pilot takeover, failsafe) or a disarm stops the agent
+at once (exit code 3) and nothing more is sent. At the end (``--duration`` or Ctrl-C) the vehicle
+is left holding in GUIDED, or told to LAND/RTL/LOITER with ``--on-exit``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import time
+from typing import Any
+
+from agent import mavlink_numbers as wc
+from agent.action import ActionScale, scale_action
+from agent.boxsource import TrackerSource, VisionSource
+from agent.observation import ObservationBuilder
+from agent.vehicle import MavlinkVehicle, VehicleConfig, VehicleError, VehicleTimeout, mode_name
+
+log = logging.getLogger(__name__)
+
+EXIT_REFUSED = 2
+EXIT_INTERRUPTED = 3
+MAV_STATE_CRITICAL, MAV_STATE_EMERGENCY = 5, 6
+ON_EXIT_MODES = {"land": wc.MODE_LAND, "rtl": wc.MODE_RTL, "loiter": wc.MODE_LOITER}
+
+
+class Refused(Exception):
+    """The vehicle is not in a state the agent may fly; the message says why."""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--connect", default="udpin:0.0.0.0:14550", metavar="URL",
+                        help="MAVLink URL (udpin:0.0.0.0:14550, tcp:127.0.0.1:5760, /dev/ttyACM0, ...)")
+    parser.add_argument("--policy", default="shipped", help="shipped | pid | PATH to a DDPG checkpoint")
+    parser.add_argument("--sysid", type=int, default=None, help="the chaser's system id (default: first copter)")
+    parser.add_argument("--intruder-sysid", type=int, default=None,
+                        help="a cooperative intruder's sysid, for logging the true distance only")
+    parser.add_argument("--source", choices=("tracker", "vision"), default="tracker")
+    parser.add_argument("--detector", default=None, help="vision: detector weights")
+    parser.add_argument("--camera-sysid", type=int, default=None, help="camera's system id (default: the chaser's)")
+    parser.add_argument("--camera-compid", type=int, default=wc.CAMERA_COMPID)
+    parser.add_argument("--action-scale", choices=("default", "paper", "policy"), default="policy",
+                        help="action limits; 'policy' = what the policy was trained with (default if unknown)")
+    parser.add_argument("--control-period", type=float, default=0.1, help="seconds between setpoints")
+    parser.add_argument("--duration", type=float, default=None, help="seconds to chase (default: until Ctrl-C)")
+    parser.add_argument("--takeoff-alt", type=float, default=10.0, help="metres above home if it must take off")
+    parser.add_argument("--no-mode-change", action="store_true", help="refuse unless already in GUIDED")
+    parser.add_argument("--no-arm", action="store_true", help="refuse unless already armed and flying")
+    parser.add_argument("--on-exit", choices=("hold", "land", "rtl", "loiter"), default="hold")
+    parser.add_argument("--heartbeat-timeout", type=float, default=10.0)
+    parser.add_argument("--position-timeout", type=float, default=10.0)
+    parser.add_argument("--camera-timeout", type=float, default=5.0)
+    parser.add_argument("--arm-timeout", type=float, default=60.0)
+
+
+def preflight(vehicle: MavlinkVehicle, source: Any, args: argparse.Namespace) -> None:
+    """Raise Refused with a reason unless the vehicle can be flown; arm and take off if allowed."""
+    try:
+        t = vehicle.wait_heartbeat(args.heartbeat_timeout)
+    except VehicleTimeout as exc:
+        raise Refused(str(exc)) from None
+    if t.system_status in (MAV_STATE_CRITICAL, MAV_STATE_EMERGENCY):
+        raise Refused(f"vehicle {vehicle.sysid} reports system_status {t.system_status} (failsafe or critical)")
+    try:
+        vehicle.request_streams(1.0 / args.control_period)
+    except VehicleError as exc:
+        raise Refused(f"vehicle does not accept stream requests: {exc}") from None
+    deadline = time.monotonic() + args.position_timeout
+    while not vehicle.has_position() and time.monotonic() < deadline:
+        vehicle.pump(0.1)
+    if not vehicle.has_position():
+        raise Refused(f"no position estimate from vehicle {vehicle.sysid} within {args.position_timeout:.0f} s "
+                      "(no LOCAL_POSITION_NED/ATTITUDE): GUIDED cannot fly without one")
+    if vehicle.mode != wc.MODE_GUIDED and args.no_mode_change:
+        raise Refused(f"vehicle is in {mode_name(vehicle.mode)}, not GUIDED, and --no-mode-change was given")
+    if not vehicle.armed and args.no_arm:
+        raise Refused("vehicle is disarmed and --no-arm was given")
+    source.attach(vehicle)
+    deadline = time.monotonic() + args.camera_timeout
+    while not source.seen_anything() and time.monotonic() < deadline:
+        vehicle.pump(0.1)
+    if not source.seen_anything():
+        what = "CAMERA_TRACKING_IMAGE_STATUS" if args.source == "tracker" else "image frames"
+        raise Refused(f"no {what} from camera {args.camera_sysid or vehicle.sysid}/{args.camera_compid} "
+                      f"within {args.camera_timeout:.0f} s")
+    try:
+        if vehicle.mode != wc.MODE_GUIDED:
+            vehicle.set_mode(wc.MODE_GUIDED)
+        if not vehicle.armed:
+            vehicle.arm(timeout_s=args.arm_timeout)
+            vehicle.takeoff(args.takeoff_alt)
+        elif (vehicle.telemetry.altitude_m or 0.0) < 0.5:
+            vehicle.takeoff(args.takeoff_alt)
+    except VehicleError as exc:
+        raise Refused(str(exc)) from None
+
+
+def _scale(args: argparse.Namespace, policy: Any) -> ActionScale:
+    if args.action_scale != "policy":
+        return ActionScale.preset(args.action_scale)
+    meta = getattr(policy, "metadata", None) or {}
+    return ActionScale(**meta["action_scale"]) if "action_scale" in meta else ActionScale()
+
+
+def run(args: argparse.Namespace) -> int:
+    from agent.policy import PolicyNotFound, load_policy
+
+    try:
+        policy = load_policy(args.policy, torch_threads=1)
+    except (PolicyNotFound, ValueError) as exc:
+        log.error("refusing to fly: %s", exc)
+        return EXIT_REFUSED
+    scale = _scale(args, policy)
+    vcfg = VehicleConfig(url=args.connect, sysid=args.sysid, intruder_sysid=args.intruder_sysid, lockstep=False,
+                         heartbeat_timeout_s=args.heartbeat_timeout, arm_timeout_s=args.arm_timeout)
+    try:
+        vehicle = MavlinkVehicle(config=vcfg)
+    except OSError as exc:
+        log.error("refusing to fly: %s", exc)
+        return EXIT_REFUSED
+    with vehicle:
+        camera_sysid = args.camera_sysid
+        if args.source == "tracker":
+            source: Any = TrackerSource(camera_sysid or 1, args.camera_compid, 1.0 / args.control_period)
+        else:
+            from agent.vision.cnn_detector import CnnDetector
+
+            source = VisionSource(CnnDetector(args.detector), camera_sysid=camera_sysid or 1,
+                                  camera_compid=args.camera_compid)
+        try:
+            if camera_sysid is None and args.sysid is not None:
+                _retarget_camera(source, args.sysid)
+            preflight(vehicle, source, args)
+        except Refused as exc:
+            log.error("refusing to fly: %s", exc)
+            return EXIT_REFUSED
+        return chase(vehicle, source, policy, scale, args)
+
+
+def _retarget_camera(source: Any, sysid: int) -> None:
+    reader = getattr(source, "reader", None) or getattr(source, "receiver", None)
+    reader.camera_sysid = sysid
+
+
+def chase(vehicle: MavlinkVehicle, source: Any, policy: Any, scale: ActionScale, args: argparse.Namespace) -> int:
+    """The real-time loop: one setpoint per control period until --duration, Ctrl-C or an interruption."""
+    builder = ObservationBuilder(scale)
+    t = vehicle.telemetry
+    policy.reset()
+    source.reset()
+    obs = builder.reset(source.box(), t.velocity_ned, t.yaw)
+    period = args.control_period
+    start = next_tick = time.monotonic()
+    steps = seen = 0
+    code = 0
+    log.info("chasing (policy %s, %s source, %.0f Hz)", args.policy, args.source, 1.0 / period)
+    try:
+        while args.duration is None or time.monotonic() - start < args.duration:
+            problem = vehicle.flight_problem()
+            if problem:
+                log.error("stopping: %s", problem)
+                code = EXIT_INTERRUPTED
+                break
+            cmd = scale_action(policy.act(obs), scale)
+            vehicle.send_velocity_body(cmd.forward_mps, cmd.right_mps, cmd.down_mps, cmd.yaw_rate_rads)
+            next_tick += period
+            vehicle.pump(max(0.0, next_tick - time.monotonic()))
+            vehicle.check_link()
+            box = source.box()
+            seen += box is not None
+            steps += 1
+            obs = builder.step(box, t.velocity_ned, t.yaw)
+    except KeyboardInterrupt:
+        log.info("interrupted")
+    except VehicleTimeout as exc:
+        log.error("stopping: %s", exc)
+        return EXIT_INTERRUPTED
+    finally:
+        log.info("%d steps, intruder in view %.0f %% of them", steps, 100.0 * seen / max(steps, 1))
+    if code == 0:
+        _on_exit(vehicle, args.on_exit)
+    source.detach(vehicle)
+    return code
+
+
+def _on_exit(vehicle: MavlinkVehicle, what: str) -> None:
+    try:
+        vehicle.hold()
+        if what in ON_EXIT_MODES:
+            vehicle.set_mode(ON_EXIT_MODES[what])
+    except VehicleError as exc:
+        log.error("could not %s at exit: %s", what, exc)

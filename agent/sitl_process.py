@@ -1,0 +1,104 @@
+"""Start and stop ``chase sitl`` as a child process for training and evaluation.
+
+The agent does not import the simulator (it only has MAVLink): it runs ``python -m chase sitl``
+like any other program, in lockstep, on instance ``-I N`` so ports do not clash (TCP 5760 + 10N,
+UDP sent to 14550 + 10N), and talks to it over UDP. The child's output goes to a log file whose
+tail is quoted if it dies.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import subprocess
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+log = logging.getLogger(__name__)
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+
+
+def udp_url(instance: int) -> str:
+    """Where the agent listens for instance N (SITL sends to 127.0.0.1:14550 + 10N)."""
+    return f"udpin:127.0.0.1:{14550 + 10 * instance}"
+
+
+@dataclass
+class SitlOptions:
+    instance: int = 0
+    lockstep: bool = True
+    camera: str = "tracker"  # off | frames | tracker
+    mission: str | None = None
+    extra: list[str] = field(default_factory=list)
+    log_path: Path | None = None
+
+
+class SitlProcess:
+    """``with SitlProcess(opts) as sitl: ...`` runs the simulator for the block's duration."""
+
+    def __init__(self, options: SitlOptions) -> None:
+        self.options = options
+        self.proc: subprocess.Popen | None = None
+        self._log_file = None
+
+    @property
+    def url(self) -> str:
+        return udp_url(self.options.instance)
+
+    def command(self) -> list[str]:
+        o = self.options
+        cmd = [sys.executable, "-m", "chase", "sitl", "-I", str(o.instance), "--camera", o.camera]
+        if o.lockstep:
+            cmd.append("--lockstep")
+        if o.mission:
+            cmd += ["--mission", str(o.mission)]
+        return cmd + list(o.extra)
+
+    def start(self) -> "SitlProcess":
+        cmd = self.command()
+        env = dict(os.environ)
+        env["PYTHONPATH"] = os.pathsep.join(p for p in (str(REPO_ROOT), env.get("PYTHONPATH", "")) if p)
+        if self.options.log_path is not None:
+            self.options.log_path.parent.mkdir(parents=True, exist_ok=True)
+            self._log_file = open(self.options.log_path, "ab")
+        out = self._log_file or subprocess.DEVNULL
+        log.info("starting SITL: %s", " ".join(cmd))
+        # Own process group: a Ctrl-C to the trainer must not kill the SITL before we stop it cleanly.
+        self.proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, env=env, start_new_session=True)
+        return self
+
+    def check_alive(self) -> None:
+        if self.proc is not None and self.proc.poll() is not None:
+            raise RuntimeError(f"SITL exited with code {self.proc.returncode}{self._tail()}")
+
+    def _tail(self, n: int = 2000) -> str:
+        path = self.options.log_path
+        if path is None or not path.exists():
+            return ""
+        text = path.read_bytes()[-n:].decode("utf-8", "replace")
+        return f"; last output ({path}):\n{text}"
+
+    def stop(self, timeout_s: float = 5.0) -> None:
+        if self.proc is None:
+            return
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+            try:
+                self.proc.wait(timeout_s)
+            except subprocess.TimeoutExpired:
+                log.warning("SITL did not stop on SIGTERM; killing pid %d", self.proc.pid)
+                self.proc.kill()
+                self.proc.wait(timeout_s)
+        self.proc = None
+        if self._log_file:
+            self._log_file.close()
+            self._log_file = None
+
+    def __enter__(self) -> "SitlProcess":
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()

@@ -1,0 +1,210 @@
+"""``chase train``: DDPG against the SITL in lockstep, with logs, checkpoints and resume.
+
+A run folder (``--out RUN``) gets:
+- ``checkpoint.pt`` (atomic, every ``--checkpoint-every`` episodes and at the end) and, beside it,
+  ``checkpoint.pt.replay.npz`` (the replay buffer, also atomic), so ``--resume`` after a kill loses
+  at most the episodes since the last checkpoint: their CSV rows are dropped and they are re-run
+  with the same seeds;
+- ``final.pt`` at the end (no replay buffer): the policy to evaluate or ship;
+- ``train.csv`` (columns ``agent.logging_utils.TRAIN_COLUMNS``), ``tb/`` (TensorBoard), ``sitl.log``
+  and ``run.json`` (the command line and settings).
+
+Episode k (0-based) of a run with ``--seed S`` resets the simulator with ``train_seed(S, k)``, so a
+resumed run replays exactly the episodes it would have flown.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import logging
+import math
+import os
+import shlex
+import sys
+import time
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agent import mavlink_numbers as wc
+from agent.config import add_env_arguments, env_config_from_args, open_env
+from agent.logging_utils import TRAIN_COLUMNS, TRAIN_CSV, CsvLogger
+
+log = logging.getLogger(__name__)
+
+CHECKPOINT = "checkpoint.pt"
+FINAL = "final.pt"
+
+
+def train_seed(seed: int, episode: int) -> int:
+    """Simulator seed of training episode ``episode``; eval seeds use another stride (``agent.evaluate``)."""
+    return (seed * 1_000_003 + episode) % (wc.MAX_SEED + 1)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", type=Path, default=Path("runs/train"), help="run folder")
+    parser.add_argument("--episodes", type=int, default=2000, help="episodes to train in total")
+    parser.add_argument("--seed", type=int, default=0, help="seed for the networks, noise and episodes")
+    parser.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
+    parser.add_argument("--checkpoint-every", type=int, default=10, metavar="K", help="episodes between checkpoints")
+    parser.add_argument("--no-replay-save", action="store_true",
+                        help="do not save the replay buffer with checkpoints (a resume then refills it)")
+    parser.add_argument("--learning-starts", type=int, default=1000, help="transitions before the first update")
+    parser.add_argument("--updates-per-step", type=int, default=1)
+    parser.add_argument("--batch-size", type=int, default=128)
+    parser.add_argument("--buffer-size", type=int, default=100_000)
+    parser.add_argument("--ou-sigma", type=float, default=0.2)
+    parser.add_argument("--torch-threads", type=int, default=1)
+    parser.add_argument("--no-tensorboard", action="store_true")
+    parser.add_argument("--no-progress", action="store_true", help="no tqdm progress bar")
+    add_env_arguments(parser)
+
+
+def _truncate_csv(path: Path, keep_episodes: int) -> None:
+    """Drop rows of episodes after the checkpoint (they will be flown again)."""
+    if not path.exists():
+        return
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    if not rows:
+        return
+    header, body = rows[0], rows[1:]
+    idx = header.index("episode")
+    kept = [r for r in body if r and int(float(r[idx])) <= keep_episodes]
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w", newline="") as f:
+        csv.writer(f).writerows([header] + kept)
+    os.replace(tmp, path)
+    if len(kept) != len(body):
+        log.info("resume: dropped %d CSV rows newer than the checkpoint", len(body) - len(kept))
+
+
+def _make_agent(args: argparse.Namespace, run_dir: Path) -> Any:
+    from agent.ddpg import DDPG, DDPGConfig
+
+    ckpt = run_dir / CHECKPOINT
+    if args.resume:
+        if not ckpt.exists():
+            raise SystemExit(f"--resume: no {ckpt} to resume from")
+        agent = DDPG.load(ckpt, replay=True, torch_threads=args.torch_threads)
+        log.info("resumed from %s: %d episodes, %d steps, replay %d", ckpt, agent.episodes, agent.total_steps,
+                 len(agent.replay))
+        return agent
+    if ckpt.exists():
+        raise SystemExit(f"{run_dir} already holds a run: pass --resume to continue it or choose another --out")
+    cfg = DDPGConfig(seed=args.seed, learning_starts=args.learning_starts, updates_per_step=args.updates_per_step,
+                     batch_size=args.batch_size, buffer_size=args.buffer_size, ou_sigma=args.ou_sigma,
+                     ou_dt=args.control_period, torch_threads=args.torch_threads)
+    return DDPG(cfg)
+
+
+def run(args: argparse.Namespace) -> int:
+    run_dir: Path = args.out
+    run_dir.mkdir(parents=True, exist_ok=True)
+    agent = _make_agent(args, run_dir)
+    start_episode = agent.episodes
+    if args.resume:
+        _truncate_csv(run_dir / TRAIN_CSV, start_episode)
+    if start_episode >= args.episodes:
+        log.info("already trained %d of %d episodes", start_episode, args.episodes)
+        return 0
+    env_cfg = env_config_from_args(args, args.connect or "")
+    agent.metadata.update(
+        action_scale=asdict(env_cfg.action_scale), reward=asdict(env_cfg.reward), source=args.source,
+        control_period_s=args.control_period, seed=args.seed,
+    )
+    (run_dir / "run.json").write_text(json.dumps({
+        "command": shlex.join([Path(sys.argv[0]).name] + sys.argv[1:]), "resumed_at_episode": start_episode,
+        "ddpg": asdict(agent.config), "metadata": agent.metadata,
+    }, indent=2, default=str))
+
+    writer = None
+    if not args.no_tensorboard:
+        from torch.utils.tensorboard import SummaryWriter
+
+        writer = SummaryWriter(str(run_dir / "tb"), purge_step=start_episode + 1 if args.resume else None)
+    from tqdm import tqdm
+
+    started = time.monotonic()
+    wall_offset = float(agent.metadata.get("wall_s", 0.0))
+    with open_env(args, run_dir, env_cfg) as env, CsvLogger(run_dir / TRAIN_CSV, TRAIN_COLUMNS) as csv_log:
+        bar = tqdm(total=args.episodes, initial=start_episode, unit="ep", disable=args.no_progress,
+                   dynamic_ncols=True)
+        try:
+            for episode in range(start_episode, args.episodes):
+                row = train_episode(env, agent, train_seed(args.seed, episode))
+                row["episode"] = episode + 1
+                row["wall_s"] = wall_offset + time.monotonic() - started
+                csv_log.write(row)
+                _log_tensorboard(writer, row, agent)
+                bar.set_postfix(reward=f"{row['total_reward']:.0f}", steps=row["steps"], tracked=row["tracked"])
+                bar.update(1)
+                if (episode + 1) % args.checkpoint_every == 0 or episode + 1 == args.episodes:
+                    agent.metadata["wall_s"] = row["wall_s"]
+                    agent.save(run_dir / CHECKPOINT, replay=not args.no_replay_save)
+        finally:
+            bar.close()
+            if writer is not None:
+                writer.close()
+    agent.save(run_dir / FINAL)
+    log.info("trained %d episodes in %.0f s; policy %s", args.episodes - start_episode,
+             time.monotonic() - started, run_dir / FINAL)
+    return 0
+
+
+def train_episode(env: Any, agent: Any, sim_seed: int) -> dict[str, Any]:
+    """One exploring episode with a DDPG update per step; returns its ``train.csv`` row."""
+    obs, _ = env.reset(options={"sim_seed": sim_seed})
+    agent.start_episode()
+    observations, actions, rewards = [], [], []
+    sums = {"align": 0.0, "track": 0.0, "penalty": 0.0}
+    losses: dict[str, list[float]] = {"critic_loss": [], "actor_loss": []}
+    terminated = truncated = False
+    info: dict[str, Any] = {}
+    while not (terminated or truncated):
+        action = agent.act(obs, explore=True)
+        next_obs, reward, terminated, truncated, info = env.step(action)
+        agent.observe(obs, action, reward, next_obs, terminated)
+        metrics = agent.train_step()
+        if metrics:
+            for k in losses:
+                losses[k].append(metrics[k])
+        observations.append(obs)
+        actions.append(action)
+        rewards.append(reward)
+        for k in sums:
+            sums[k] += float(info.get(k, 0.0))
+        obs = next_obs
+    agent.end_episode()
+    bootstrap = 0.0
+    if truncated:  # the time limit is not the end of the chase: compare Q with a bootstrapped return
+        bootstrap = float(agent.q_values(obs[None], agent.act(obs, explore=False)[None])[0])
+    value_error = agent.episode_value_error(np.array(observations), np.array(actions), np.array(rewards), bootstrap)
+    if info.get("failure"):
+        log.warning("episode ended by the vehicle: %s", info["failure"])
+    return {
+        "steps": len(rewards),
+        "total_reward": float(np.sum(rewards)),
+        **sums,
+        "abs_value_error": value_error,
+        "critic_loss": float(np.mean(losses["critic_loss"])) if losses["critic_loss"] else math.nan,
+        "actor_loss": float(np.mean(losses["actor_loss"])) if losses["actor_loss"] else math.nan,
+        "tracked": bool(truncated and not terminated),
+    }
+
+
+def _log_tensorboard(writer: Any, row: dict[str, Any], agent: Any) -> None:
+    if writer is None:
+        return
+    ep = row["episode"]
+    for key in ("total_reward", "align", "track", "penalty", "steps", "abs_value_error", "critic_loss",
+                "actor_loss", "tracked"):
+        value = float(row[key])
+        if math.isfinite(value):
+            writer.add_scalar(f"episode/{key}", value, ep)
+    writer.add_scalar("train/replay_size", len(agent.replay), ep)
+    writer.add_scalar("train/noise_sigma", float(agent.noise.sigma), ep)

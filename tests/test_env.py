@@ -1,0 +1,71 @@
+"""ChaseEnv over real UDP MAVLink against a kinematic lockstep peer (fast; the SITL versions are slow-marked)."""
+
+from __future__ import annotations
+
+import socket
+
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from fake_lockstep_sim import FakeLockstepSim
+
+from agent.env import ChaseEnv, EnvConfig
+from agent.reward import RewardConfig
+
+
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture()
+def env():
+    port = _free_port()
+    e = ChaseEnv(EnvConfig(url=f"udpin:127.0.0.1:{port}", reward=RewardConfig(max_steps=60)))
+    sim = FakeLockstepSim(port).start()
+    yield e
+    e.close()
+    sim.close()
+
+
+def _rollout(env: ChaseEnv, seed: int, n: int = 40) -> tuple[np.ndarray, list[float]]:
+    obs, info = env.reset(options={"sim_seed": seed})
+    frames, rewards = [obs], []
+    for i in range(n):
+        obs, r, term, trunc, info = env.step(np.array([0.2, 0.0, 0.0, 0.1 * np.sin(i / 5)], np.float32))
+        frames.append(obs)
+        rewards.append(r)
+        if term or trunc:
+            break
+    return np.array(frames), rewards
+
+
+def test_spaces_and_first_observation(env) -> None:
+    obs, info = env.reset(seed=4)
+    assert obs.shape == (5, 8) and obs.dtype == np.float32 and env.observation_space.contains(obs)
+    assert info["in_view"] and info["distance_m"] > 1 and info["intruder_position_ned"] is not None
+    obs, r, term, trunc, info = env.step(env.action_space.sample())
+    assert env.observation_space.contains(obs) and isinstance(r, float)
+    assert set(info) >= {"align", "track", "penalty", "distance_m", "box", "failure", "step"}
+
+
+def test_deterministic_for_a_seed_in_lockstep(env) -> None:
+    a_obs, a_r = _rollout(env, 11)
+    b_obs, b_r = _rollout(env, 12)
+    c_obs, c_r = _rollout(env, 11)
+    assert np.array_equal(a_obs, c_obs) and a_r == c_r
+    assert not np.array_equal(a_obs[: len(b_obs)], b_obs[: len(a_obs)])
+
+
+def test_truncates_at_max_steps_and_passes_env_checker(env) -> None:
+    env.reset(seed=1)
+    steps, trunc = 0, False
+    while not trunc:
+        _, _, term, trunc, _ = env.step(np.zeros(4, np.float32))
+        steps += 1
+        if term:
+            break
+    assert (steps, trunc) == (60, True) or term
+    check_env(env, skip_render_check=True)

@@ -1,0 +1,67 @@
+"""`chase fly` refuses to start, and says why, when the vehicle is not in a flyable state."""
+
+from __future__ import annotations
+
+import logging
+import socket
+
+import pytest
+
+from fake_copter import FakeCopter
+
+from chase.cli import main
+
+
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _fly(port: int, *extra: str) -> int:
+    return main(["fly", "--connect", f"udpin:127.0.0.1:{port}", "--policy", "pid", "--heartbeat-timeout", "2",
+                 "--position-timeout", "1", "--camera-timeout", "1", "--arm-timeout", "1", "--duration", "0.5",
+                 *extra])
+
+
+def _refusal(caplog) -> str:
+    return " ".join(r.getMessage() for r in caplog.records if r.levelno >= logging.ERROR)
+
+
+def test_refuses_without_heartbeat(caplog) -> None:
+    assert _fly(_free_port(), "--heartbeat-timeout", "0.5") == 2
+    assert "no heartbeat from an ArduPilot copter" in _refusal(caplog)
+
+
+@pytest.mark.parametrize(
+    ("copter", "extra", "reason"),
+    [
+        ({"has_position": False}, (), "no position estimate"),
+        ({"mode": 5}, ("--no-mode-change",), "LOITER, not GUIDED, and --no-mode-change"),
+        ({}, ("--no-arm",), "disarmed and --no-arm"),
+        ({"camera": False}, (), "no CAMERA_TRACKING_IMAGE_STATUS"),
+        ({"prearm_failure": "GPS 1: Bad fix"}, (), "would not arm.*PreArm: GPS 1: Bad fix"),
+    ],
+)
+def test_refuses_unflyable_vehicle_and_says_why(caplog, copter, extra, reason) -> None:
+    port = _free_port()
+    fake = FakeCopter(port, **copter).start()
+    try:
+        assert _fly(port, *extra) == 2
+    finally:
+        fake.close()
+    import re
+
+    text = _refusal(caplog)
+    assert "refusing to fly" in text and re.search(reason, text), text
+    assert 22 not in fake.commands  # never told to take off
+
+
+def test_flyable_vehicle_takes_off_and_chases(caplog) -> None:
+    port = _free_port()
+    fake = FakeCopter(port).start()
+    try:
+        assert _fly(port) == 0
+    finally:
+        fake.close()
+    assert fake.armed and 22 in fake.commands
