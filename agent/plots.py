@@ -38,6 +38,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if not Path(args.run).is_dir():
+        log.error("no run folder %s", args.run)
+        return 1
     written = draw_all(args.run, episodes=args.episodes, window=args.window, dpi=getattr(args, "dpi", 110))
     if not written:
         log.error("no figures drawn: %s has none of %s", args.run, (TRAIN_CSV, EVAL_CSV, EVAL_STEPS_CSV, ENDURANCE_STEPS_CSV))
