@@ -113,13 +113,14 @@ class FakeLockstepSim:
     def _run(self) -> None:
         next_hb = 0.0
         while not self._stop.is_set():
-            if time.monotonic() >= next_hb and self.t_ms == 0:  # announce before the first advance
+            if time.monotonic() >= next_hb:  # idle: announce in wall time so a new client can find us
                 next_hb = time.monotonic() + 0.5
                 self._heartbeats()
             msg = self.conn.recv_msg()
             if msg is None:
                 self.conn.select(0.01)
                 continue
+            next_hb = time.monotonic() + 0.5
             mtype = msg.get_type()
             if mtype == "SET_POSITION_TARGET_LOCAL_NED" and msg.target_system == 1:
                 self.cmd_body = np.array([msg.vx, msg.vy, msg.vz])

@@ -1,0 +1,102 @@
+"""`chase train` / `chase eval` through real UDP MAVLink: logs, checkpoints, resume, JSON summary.
+
+The fast versions fly the kinematic lockstep peer; ``test_train_eval_sitl.py`` runs the real SITL.
+"""
+
+from __future__ import annotations
+
+import json
+import socket
+
+import pytest
+
+from fake_lockstep_sim import FakeLockstepSim
+
+from agent.ddpg import DDPG
+from agent.logging_utils import TRAIN_COLUMNS, read_csv
+from chase.cli import main
+
+
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture()
+def sim_url():
+    port = _free_port()
+    sim = FakeLockstepSim(port).start()
+    yield f"udpin:127.0.0.1:{port}"
+    sim.close()
+
+
+def _train(url: str, out, episodes: int, *extra: str) -> int:
+    return main(["train", "--connect", url, "--out", str(out), "--episodes", str(episodes), "--max-steps", "40",
+                 "--learning-starts", "32", "--batch-size", "32", "--checkpoint-every", "2", "--no-progress", *extra])
+
+
+def test_two_episodes_write_logs_and_a_loadable_checkpoint(sim_url, tmp_path) -> None:
+    out = tmp_path / "run"
+    assert _train(sim_url, out, 2) == 0
+    cols = read_csv(out / "train.csv")
+    assert tuple(cols) == TRAIN_COLUMNS and cols["episode"] == [1.0, 2.0]
+    assert all(1 <= s <= 40 for s in cols["steps"])
+    agent = DDPG.load(out / "checkpoint.pt", replay=True)
+    assert agent.episodes == 2 and len(agent.replay) == sum(cols["steps"]) and agent.updates > 0
+    assert agent.metadata["action_scale"]["forward_mps"] == 8.0
+    assert list((out / "tb").glob("events.out.tfevents.*"))
+    assert DDPG.load(out / "final.pt").episodes == 2
+
+
+def test_resume_after_a_kill_loses_at_most_the_checkpoint_interval(sim_url, tmp_path) -> None:
+    """SIGKILL a real `chase train` process mid-run, then --resume it to the end."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "chase", "train", "--connect", sim_url, "--out", str(out), "--episodes", "400",
+           "--max-steps", "40", "--learning-starts", "32", "--batch-size", "32", "--checkpoint-every", "2",
+           "--no-progress", "--no-tensorboard"]
+    proc = subprocess.Popen(cmd, cwd=os.getcwd(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            if (out / "checkpoint.pt").exists() and len(read_csv(out / "train.csv")["episode"]) >= 3:
+                break
+            time.sleep(0.2)
+        else:
+            raise AssertionError("training made no checkpoint")
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(10)
+    saved = DDPG.load(out / "checkpoint.pt").episodes
+    logged = len(read_csv(out / "train.csv")["episode"])
+    assert saved % 2 == 0 and 0 <= logged - saved < 2 + 1  # at most one interval (+ the one being written)
+    total = logged + 2
+    assert _train(sim_url, out, total, "--resume") == 0
+    cols = read_csv(out / "train.csv")
+    assert cols["episode"] == [float(i) for i in range(1, total + 1)]  # no gap, no duplicate
+    resumed = DDPG.load(out / "checkpoint.pt", replay=True)
+    assert resumed.episodes == total and len(resumed.replay) == sum(cols["steps"])
+    with pytest.raises(SystemExit, match="already holds a run"):
+        _train(sim_url, out, total + 1)
+
+
+def test_eval_writes_the_json_summary(sim_url, tmp_path) -> None:
+    assert _train(sim_url, tmp_path / "run", 1) == 0
+    js = tmp_path / "eval.json"
+    assert main(["eval", "--connect", sim_url, "--policy", str(tmp_path / "run" / "final.pt"), "--episodes", "3",
+                 "--max-steps", "30", "--json", str(js), "--out", str(tmp_path / "ev"), "--no-progress"]) == 0
+    summary = json.loads(js.read_text())
+    assert summary["episodes"] == 3 and 0 <= summary["tracked"] <= 3
+    for key in ("mean_in_view_fraction", "mean_centring_error", "mean_distance_m", "collisions"):
+        assert key in summary
+    assert len(read_csv(tmp_path / "ev" / "eval.csv")["episode"]) == 3
+    assert main(["eval", "--connect", sim_url, "--policy", "pid", "--endurance", "50", "--json", str(js),
+                 "--out", str(tmp_path / "en"), "--no-progress"]) == 0
+    steps = read_csv(tmp_path / "en" / "endurance_steps.csv")
+    assert len(steps["step"]) == json.loads(js.read_text())["endurance_steps"] >= 1
