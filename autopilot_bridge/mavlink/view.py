@@ -1,0 +1,151 @@
+"""What the MAVLink face reads from one autopilot, in one place.
+
+The autopilot core's contract (docs/ARCHITECTURE.md) is the source of truth; optional extras that a
+given core version may not offer (pre-arm status, the current guided target) are read here with
+safe fallbacks, so the message builders never guess attribute names themselves.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from flightsim.geodesy import GeoPoint, ned_to_geodetic
+from flightsim.state import VehicleState
+
+MODE_LAND, MODE_RTL = 9, 6
+
+
+@dataclass(slots=True)
+class Battery:
+    """SITL's simple battery (BATT_MONITOR=4 on SIM_BATT_VOLTAGE): sag with current, mAh used."""
+
+    voltage_full: float = 12.6
+    capacity_mah: float = 3300.0
+    internal_ohm: float = 0.03
+    consumed_mah: float = 0.0
+    consumed_wh: float = 0.0
+    current_a: float = 0.0
+    _last_t: float | None = None
+
+    def update(self, now_s: float, mean_throttle: float) -> None:
+        if self._last_t is not None and now_s > self._last_t:
+            dt = now_s - self._last_t
+            self.consumed_mah += self.current_a * dt / 3.6
+            self.consumed_wh += self.current_a * self.voltage * dt / 3600.0
+        self._last_t = now_s
+        # ~7 A at hover for a 1.5 kg Iris on 3S; idle electronics 0.3 A.
+        self.current_a = 0.3 + 38.0 * max(0.0, mean_throttle - 0.1) ** 1.5
+
+    @property
+    def voltage(self) -> float:
+        rest = self.voltage_full - 1.6 * min(1.0, self.consumed_mah / self.capacity_mah)
+        return rest - self.internal_ohm * self.current_a
+
+    @property
+    def remaining_pct(self) -> int:
+        return int(max(0.0, min(100.0, 100.0 * (1.0 - self.consumed_mah / self.capacity_mah))))
+
+    def reset(self) -> None:
+        self.consumed_mah = self.consumed_wh = self.current_a = 0.0
+        self._last_t = None
+
+
+class VehicleView:
+    """Read-only view of an Autopilot for the telemetry builders."""
+
+    def __init__(self, autopilot: Any, origin: GeoPoint) -> None:
+        self.ap = autopilot
+        self.origin = origin  # EKF origin: the world's home; LOCAL_POSITION_NED is relative to it
+        self.battery = Battery()
+
+    # --- core contract ------------------------------------------------------------------------
+    @property
+    def state(self) -> VehicleState:
+        return self.ap.state
+
+    @property
+    def mode(self) -> int:
+        return int(self.ap.mode)
+
+    @property
+    def armed(self) -> bool:
+        return bool(self.ap.armed)
+
+    @property
+    def land_complete(self) -> bool:
+        return bool(self.ap.land_complete)
+
+    def boot_ms(self, now_s: float) -> int:
+        return max(0, int((now_s - float(getattr(self.ap, "boot_time_s", 0.0))) * 1000.0)) & 0xFFFFFFFF
+
+    def boot_us(self, now_s: float) -> int:
+        return max(0, int((now_s - float(getattr(self.ap, "boot_time_s", 0.0))) * 1e6))
+
+    def position_ok(self, now_s: float) -> bool:
+        return bool(self.ap.position_ok(now_s))
+
+    def failsafe(self) -> bool:
+        return bool(self.ap.failsafe_active())
+
+    def home(self) -> GeoPoint | None:
+        return self.ap.home if getattr(self.ap, "home_set", False) else None
+
+    # --- optional extras ----------------------------------------------------------------------
+    def prearm_ok(self, now_s: float) -> bool:
+        for name in ("prearm_checks_pass", "prearm_ok", "pre_arm_checks_pass"):
+            fn = getattr(self.ap, name, None)
+            if callable(fn):
+                try:
+                    return bool(fn(now_s))
+                except TypeError:
+                    return bool(fn())
+        return self.position_ok(now_s)
+
+    def is_landing(self) -> bool:
+        fn = getattr(self.ap, "is_landing", None)
+        if callable(fn):
+            return bool(fn())
+        return self.mode == MODE_LAND
+
+    def taking_off(self) -> bool:
+        return bool(getattr(self.ap, "takeoff_running", False))
+
+    def target(self) -> tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None, float | None, float | None]:
+        """(pos_ned, vel_ned, acc_ned, yaw_rad, yaw_rate) the controller is tracking, where known."""
+        t = None
+        for name in ("position_target", "guided_target", "target"):
+            fn = getattr(self.ap, name, None)
+            if fn is not None:
+                t = fn() if callable(fn) else fn
+                break
+        if t is None:
+            return None, None, None, None, None
+        get = (lambda k: t.get(k)) if isinstance(t, dict) else (lambda k: getattr(t, k, None))
+        return (get("pos_ned") if get("pos_ned") is not None else get("position_ned"),
+                get("vel_ned") if get("vel_ned") is not None else get("velocity_ned"),
+                get("acc_ned") if get("acc_ned") is not None else get("accel_ned"),
+                get("yaw_rad") if get("yaw_rad") is not None else get("yaw"),
+                get("yaw_rate_rads") if get("yaw_rate_rads") is not None else get("yaw_rate"))
+
+    def throttle(self) -> float:
+        out = self.state.motor_outputs
+        return float(np.mean(out)) if self.armed else 0.0
+
+    # --- geodesy ------------------------------------------------------------------------------
+    def lat_lon_alt(self) -> tuple[float, float, float]:
+        p = self.state.position_ned
+        return ned_to_geodetic(self.origin, float(p[0]), float(p[1]), float(p[2]))
+
+    def relative_alt_m(self) -> float:
+        home = self.home() or self.origin
+        _, _, alt = self.lat_lon_alt()
+        return alt - home.alt_m
+
+
+def wrap_2pi(a: float) -> float:
+    a = math.fmod(a, 2.0 * math.pi)
+    return a + 2.0 * math.pi if a < 0 else a
