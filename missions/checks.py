@@ -10,6 +10,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
+
 from missions.errors import Issue, MissionError
 from missions.schema import (
     MAX_ALT_M,
@@ -22,6 +24,7 @@ from missions.schema import (
     RouteLeg,
     VelocityLeg,
 )
+from missions.start import StartUnsatisfiable, draw_start
 from missions.waypoints import Terrain, load_waypoints
 from missions.yaml_source import YamlDocument
 
@@ -42,6 +45,11 @@ def check_mission(mission: Mission, doc: YamlDocument, base_dir: Path, terrain: 
     if issues:
         return issues
     band = _start_band(mission, issue)
+    try:
+        draw_start(mission.start, np.random.default_rng(0))
+    except StartUnsatisfiable as exc:
+        issue(("start",), f"{exc}: the start ranges cannot meet min_separation_m / max_separation_m / "
+                          f"max_elevation_deg (do the two start at the same point?)")
     _walk(mission.legs, ("legs",), band, terrain, issue)
     return issues
 

@@ -15,18 +15,17 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
-from typing import Any
-
 import numpy as np
 
 from flightsim.geodesy import CMAC, GeoPoint
 from flightsim.state import Pose, VehicleState
+from flightsim.wind import WindConfig
 from missions.builder import PathBuilder, limits_of
 from missions.evasion import RATE_ACCEL_BUDGET_MPS2, EvasionController, TimeWarp
 from missions.path import Hold, Trajectory
 from missions.schema import Mission, SprintRule
 from missions.start import draw_start
-from missions.weather import WindSettings, draw_wind, to_wind_config
+from missions.weather import draw_wind
 
 log = logging.getLogger(__name__)
 
@@ -113,12 +112,9 @@ class MissionPlayer:
         """(chaser, intruder) start poses, drawn from the mission's ranges with the seed."""
         return self._chaser_start, self._intruder_start
 
-    def wind_settings(self) -> WindSettings:
+    def wind_config(self) -> WindConfig:
+        """The episode's wind for ``flightsim.world.WorldConfig(wind=...)`` (gusts drawn by the world's seed)."""
         return self._wind
-
-    def wind_config(self) -> Any:
-        """The episode's wind for the world: a ``flightsim.wind.WindConfig`` (``WindSettings`` until it exists)."""
-        return to_wind_config(self._wind)
 
     @property
     def start_time(self) -> float | None:

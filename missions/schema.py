@@ -460,15 +460,19 @@ EvasionRule = Annotated[Union[SprintRule, JinkRule], Field(discriminator="action
 
 
 class WindSpec(_Model):
-    """Steady wind plus gusts. ``from_deg`` is where the wind blows from (meteorological)."""
+    """Steady wind plus gusts, as ``flightsim.wind.WindConfig`` takes them (the world's seed draws the gusts).
+
+    ``from_deg``: where the wind blows from, degrees clockwise from north (SIM_WIND_DIR).
+    ``gust_mps``: RMS of each horizontal gust component; ``gust_time_scale_s``: their correlation time.
+    """
 
     speed_mps: Annotated[Spread, BeforeValidator(_to_spread),
                          _bounded("wind speed", ge=0.0, le=30.0, unit=" m/s")] = Spread((0.0, 0.0))
     from_deg: Angle = Spread((0.0, 0.0))
     gust_mps: Annotated[Spread, BeforeValidator(_to_spread),
-                        _bounded("gust speed", ge=0.0, le=20.0, unit=" m/s")] = Spread((0.0, 0.0))
-    gust_period_s: Annotated[float, Field(gt=0.0, le=600.0)] = 8.0  # typical time between gust peaks
-    vertical_mps: Annotated[float, Field(ge=-5.0, le=5.0)] = 0.0  # steady updraft (negative) / downdraft
+                        _bounded("gust speed", ge=0.0, le=10.0, unit=" m/s")] = Spread((0.0, 0.0))
+    gust_time_scale_s: Annotated[float, Field(gt=0.0, le=60.0)] = 2.0
+    vertical_mps: Annotated[float, Field(ge=-5.0, le=5.0)] = 0.0  # steady updraft, positive up
 
 
 def _trigger(value: Any) -> Any:

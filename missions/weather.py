@@ -1,57 +1,19 @@
-"""A mission's wind, drawn for one episode, and its hand-over to the world's wind model."""
+"""A mission's wind, drawn for one episode, as the world's ``WindConfig``."""
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
-from typing import Any
-
 import numpy as np
 
+from flightsim.wind import WindConfig
 from missions.schema import WindSpec
 
 
-@dataclass(frozen=True, slots=True)
-class WindSettings:
-    """Wind for one episode. ``steady_ned`` is the air's velocity (where it blows *to*), m/s."""
-
-    speed_mps: float
-    from_deg: float
-    gust_mps: float
-    gust_period_s: float
-    vertical_mps: float
-    seed: int  # for the gust process
-
-    @property
-    def steady_ned(self) -> np.ndarray:
-        to = math.radians(self.from_deg) + math.pi
-        return np.array([self.speed_mps * math.cos(to), self.speed_mps * math.sin(to), self.vertical_mps])
-
-    @property
-    def calm(self) -> bool:
-        return self.speed_mps == 0 and self.gust_mps == 0 and self.vertical_mps == 0
-
-
-def draw_wind(spec: WindSpec, rng: np.random.Generator) -> WindSettings:
-    return WindSettings(
+def draw_wind(spec: WindSpec, rng: np.random.Generator) -> WindConfig:
+    """Fixed values as given, ranges drawn uniformly (in field order, so a seed gives one wind)."""
+    return WindConfig(
         speed_mps=spec.speed_mps.draw(rng),
-        from_deg=spec.from_deg.draw(rng) % 360.0,
-        gust_mps=spec.gust_mps.draw(rng),
-        gust_period_s=spec.gust_period_s,
+        direction_deg=spec.from_deg.draw(rng) % 360.0,
         vertical_mps=spec.vertical_mps,
-        seed=int(rng.integers(0, 2**31 - 1)),
+        gust_amplitude_mps=spec.gust_mps.draw(rng),
+        gust_time_scale_s=spec.gust_time_scale_s,
     )
-
-
-def to_wind_config(settings: WindSettings) -> Any:
-    """``flightsim.wind.WindConfig`` for these settings, or the settings themselves until it exists."""
-    try:
-        from flightsim.wind import WindConfig  # written alongside; optional until it lands
-    except ImportError:
-        return settings
-    return _build_config(WindConfig, settings)
-
-
-def _build_config(cls: Any, s: WindSettings) -> Any:
-    # Filled in against the real WindConfig's fields once flightsim/wind.py is committed.
-    return s
