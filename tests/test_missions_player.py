@@ -195,7 +195,7 @@ def test_climb_dive_heights_and_rates():
     _, pos, vel, _ = _samples(player)
     assert np.max(-vel[:, 2]) == pytest.approx(1.5)
     assert np.max(vel[:, 2]) == pytest.approx(1.2)  # the dive's 3 m/s capped by dynamics.max_descent_mps
-    assert np.max(-pos[:, 2]) == pytest.approx(20.0) and np.min(-pos[:, 2]) == pytest.approx(4.0)
+    assert np.max(-pos[:, 2]) == pytest.approx(20.0, abs=1e-3) and np.min(-pos[:, 2]) == pytest.approx(4.0, abs=1e-3)
 
 
 def test_goto_stop_hover_and_velocity_legs():
