@@ -54,13 +54,45 @@ class Battery:
         self._last_t = None
 
 
+class _CoreBattery:
+    """Adapter: the autopilot's battery (voltage_v, current_a, consumed_mah, remaining_pct)."""
+
+    def __init__(self, core: Any) -> None:
+        self._b = core
+
+    def update(self, now_s: float, mean_throttle: float) -> None:
+        """The core integrates its own battery."""
+
+    @property
+    def voltage(self) -> float:
+        return float(self._b.voltage_v)
+
+    @property
+    def current_a(self) -> float:
+        return float(self._b.current_a)
+
+    @property
+    def consumed_mah(self) -> float:
+        return float(self._b.consumed_mah)
+
+    @property
+    def consumed_wh(self) -> float:
+        return float(getattr(self._b, "consumed_wh", self.consumed_mah * self.voltage / 1000.0))
+
+    @property
+    def remaining_pct(self) -> int:
+        return int(self._b.remaining_pct)
+
+
 class VehicleView:
     """Read-only view of an Autopilot for the telemetry builders."""
 
     def __init__(self, autopilot: Any, origin: GeoPoint) -> None:
         self.ap = autopilot
         self.origin = origin  # EKF origin: the world's home; LOCAL_POSITION_NED is relative to it
-        self.battery = Battery()
+        core = getattr(autopilot, "battery", None)
+        # The core's own battery model when it has one (it drives the failsafe), else a local one.
+        self.battery: Any = _CoreBattery(core) if core is not None else Battery()
 
     # --- core contract ------------------------------------------------------------------------
     @property
