@@ -86,8 +86,11 @@ class EpisodeResult:
 
 
 def run_episode(env: Any, policy: Any, sim_seed: int, *, episode: int = 0, step_log: CsvLogger | None = None,
-                value_fn: Any = None) -> EpisodeResult:
-    """Fly ``policy`` greedily for one episode; ``value_fn(obs, act, rewards, bootstrap)`` for the value error."""
+                value_fn: Any = None, on_step: Any = None) -> EpisodeResult:
+    """Fly ``policy`` greedily for one episode; ``value_fn(obs, act, rewards, bootstrap)`` for the value error.
+
+    ``on_step(info, reward)``, when given, is called after every step (``chase replay`` records from it).
+    """
     res = EpisodeResult(sim_seed)
     obs, info = env.reset(options={"sim_seed": sim_seed})
     policy.reset()
@@ -111,6 +114,8 @@ def run_episode(env: Any, policy: Any, sim_seed: int, *, episode: int = 0, step_
         if info["distance_m"] is not None:
             res.distances.append(info["distance_m"])
         res.collision_steps += int(info["collision"])
+        if on_step is not None:
+            on_step(info, reward)
         if step_log is not None:
             c = info["chaser_position_ned"]
             i = info["intruder_position_ned"]
