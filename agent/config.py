@@ -9,13 +9,14 @@ from __future__ import annotations
 import argparse
 import contextlib
 import logging
+import tempfile
 from pathlib import Path
 from typing import Iterator
 
 from agent.action import ActionScale
 from agent.env import ChaseEnv, EnvConfig
 from agent.reward import RewardConfig
-from agent.sitl_process import SitlOptions, SitlProcess
+from agent.sitl_process import PAPER_MISSION, SitlOptions, SitlProcess
 
 log = logging.getLogger(__name__)
 
@@ -27,7 +28,9 @@ def add_env_arguments(parser: argparse.ArgumentParser) -> None:
                         "default: start `chase sitl --lockstep` for the run")
     g.add_argument("-I", "--instance", type=int, default=0,
                    help="SITL instance N when it is started for you (ports 5760+10N, 14550+10N)")
-    g.add_argument("--mission", default=None, help="intruder mission file passed to the SITL")
+    g.add_argument("--mission", default=str(PAPER_MISSION) if PAPER_MISSION.exists() else None,
+                   help="intruder mission file for the SITL it starts (default: missions/paper.yaml)")
+    g.add_argument("--tlog", action="store_true", help="let the SITL it starts write a .tlog (off: size)")
     g.add_argument("--sitl-arg", action="append", default=[], metavar="ARG",
                    help="extra argument for `chase sitl` (repeatable, e.g. --sitl-arg=--wind=3)")
     g.add_argument("--sysid", type=int, default=1, help="the chaser's MAVLink system id")
@@ -56,13 +59,19 @@ def env_config_from_args(args: argparse.Namespace, url: str) -> EnvConfig:
 def open_env(args: argparse.Namespace, run_dir: Path | None = None, config: EnvConfig | None = None) -> Iterator[ChaseEnv]:
     """The environment for a run: connected to ``--connect`` or to a SITL started for it."""
     sitl: SitlProcess | None = None
+    stack = contextlib.ExitStack()
     if args.connect:
         url = args.connect
     else:
         camera = "tracker" if args.source == "tracker" else "frames"
-        log_path = (run_dir / "sitl.log") if run_dir is not None else None
+        if run_dir is None:  # keep the SITL's saved parameters out of the working directory
+            tmp = tempfile.TemporaryDirectory(prefix="chase-sitl-")
+            stack.callback(tmp.cleanup)
+            run_dir = Path(tmp.name)
+        state_dir, log_path = run_dir / "sitl-state", run_dir / "sitl.log"
         sitl = SitlProcess(SitlOptions(instance=args.instance, camera=camera, mission=args.mission,
-                                       extra=list(args.sitl_arg), log_path=log_path))
+                                       extra=list(args.sitl_arg), log_path=log_path, state_dir=state_dir,
+                                       tlog=args.tlog))
         url = sitl.url
     cfg = config or env_config_from_args(args, url)
     cfg.url = url
@@ -84,3 +93,4 @@ def open_env(args: argparse.Namespace, run_dir: Path | None = None, config: EnvC
             env.close()
         if sitl is not None:
             sitl.stop()
+        stack.close()

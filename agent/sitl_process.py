@@ -19,6 +19,9 @@ from pathlib import Path
 log = logging.getLogger(__name__)
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
+# The paper's episodes (random starts in +-5 m, intruder 1-5 m/s, sprints when approached), as a
+# mission file the SITL's player reads; a path only, the agent does not import ``missions``.
+PAPER_MISSION = REPO_ROOT / "missions" / "paper.yaml"
 
 
 def udp_url(instance: int) -> str:
@@ -34,6 +37,8 @@ class SitlOptions:
     mission: str | None = None
     extra: list[str] = field(default_factory=list)
     log_path: Path | None = None
+    state_dir: Path | None = None  # saved parameters (and the tlog, if kept)
+    tlog: bool = False  # a training run's tlog grows by ~1 MB per simulated minute: off unless asked
 
 
 class SitlProcess:
@@ -55,6 +60,10 @@ class SitlProcess:
             cmd.append("--lockstep")
         if o.mission:
             cmd += ["--mission", str(o.mission)]
+        if o.state_dir is not None:
+            cmd += ["--state-dir", str(o.state_dir)]
+        if not o.tlog:
+            cmd.append("--no-tlog")
         return cmd + list(o.extra)
 
     def start(self) -> "SitlProcess":

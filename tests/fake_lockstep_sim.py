@@ -135,3 +135,14 @@ class FakeLockstepSim:
                     result = 3
                 self._send_as(msg.target_system, msg.target_component, self.conn.mav.command_ack_send,
                               msg.command, result, 0, self.t_ms, msg.get_srcSystem(), msg.get_srcComponent())
+
+
+if __name__ == "__main__":  # a separate process, for benchmarking the agent side alone
+    import sys
+
+    sim = FakeLockstepSim(int(sys.argv[1])).start()
+    try:
+        while True:
+            time.sleep(1)
+    except KeyboardInterrupt:
+        sim.close()
