@@ -71,7 +71,7 @@ def open_env(args: argparse.Namespace, run_dir: Path | None = None, config: EnvC
         state_dir, log_path = run_dir / "sitl-state", run_dir / "sitl.log"
         sitl = SitlProcess(SitlOptions(instance=args.instance, camera=camera, mission=args.mission,
                                        extra=list(args.sitl_arg), log_path=log_path, state_dir=state_dir,
-                                       tlog=args.tlog))
+                                       tlog=args.tlog, lockstep=getattr(args, "lockstep", True)))  # replay --realtime: free
         url = sitl.url
     cfg = config or env_config_from_args(args, url)
     cfg.url = url
