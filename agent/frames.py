@@ -6,7 +6,10 @@
 - per image the camera sends a handshake {type, size, width, height, packets, payload, quality},
   then ENCAPSULATED_DATA {seqnr 0..packets-1, data[253]}; data is written at seqnr * payload and
   clamped to size (QGC ImageProtocolManager does the same);
-- CAMERA_IMAGE_CAPTURED {time_boot_ms, image_index} describes the frame (before or after its data);
+- CAMERA_IMAGE_CAPTURED {time_boot_ms, image_index} describes the frame. The protocol does not fix
+  its place; our camera sends it just before the frame's handshake (``captured_first=True``, the
+  default); ``captured_first=False`` pairs it with the frame completed just before it. Pairing by
+  position, not by guessing, so a dropped frame never shifts the indices of the frames after it;
 - stop: a handshake with every field 0.
 
 The receiver trusts nothing: a handshake from another system or component, a size above
@@ -106,6 +109,7 @@ class FrameReceiver:
         max_bytes: int = 4 * 1024 * 1024,
         max_pixels: int = 4096 * 4096,
         queue_len: int = 8,
+        captured_first: bool = True,
     ) -> None:
         if not 1 <= jpg_quality <= 100:
             raise ValueError(f"jpg_quality must be in 1..100, got {jpg_quality}")
@@ -114,11 +118,12 @@ class FrameReceiver:
         self.jpg_quality = jpg_quality
         self.max_bytes = max_bytes
         self.max_pixels = max_pixels
+        self.captured_first = captured_first
         self.stats = FrameStats()
         self.latest: Frame | None = None
         self._queue: deque[Frame] = deque(maxlen=queue_len)
         self._pending: _Pending | None = None
-        self._last_captured: Any = None  # CAPTURED that arrived with no open frame
+        self._next_captured: Any = None  # captured_first: the CAPTURED for the next handshake
         self._count = 0
 
     # -- requests -----------------------------------------------------------------------------
@@ -177,6 +182,8 @@ class FrameReceiver:
             return
         self.stats.started += 1
         self._pending = _Pending(size, width, height, packets, payload, bytearray(size))
+        if self.captured_first:
+            self._pending.captured, self._next_captured = self._next_captured, None
 
     def _on_data(self, msg: Any) -> Frame | None:
         p = self._pending
@@ -195,12 +202,10 @@ class FrameReceiver:
         return self._finish(p)
 
     def _on_captured(self, msg: Any) -> None:
-        if self._pending is not None:
-            self._pending.captured = msg
+        if self.captured_first:
+            self._next_captured = msg  # belongs to the next handshake
         elif self.latest is not None and self.latest.capture_time_s is None:
-            _attach(self.latest, msg)  # the frame's data came first
-        else:
-            self._last_captured = msg
+            _attach(self.latest, msg)  # describes the frame just completed
 
     def _finish(self, p: _Pending) -> Frame | None:
         bgr = cv2.imdecode(np.frombuffer(bytes(p.buffer), np.uint8), cv2.IMREAD_COLOR)
@@ -210,10 +215,8 @@ class FrameReceiver:
             return None
         self._count += 1
         frame = Frame(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), self._count, received_wall_s=time.monotonic())
-        captured = p.captured or self._last_captured
-        self._last_captured = None
-        if captured is not None:
-            _attach(frame, captured)
+        if p.captured is not None:
+            _attach(frame, p.captured)
         self.stats.completed += 1
         self.latest = frame
         self._queue.append(frame)
@@ -238,7 +241,7 @@ class FrameReceiver:
     def reset(self) -> None:
         """Forget frames (e.g. at an episode reset); statistics are kept."""
         self._pending = None
-        self._last_captured = None
+        self._next_captured = None
         self.latest = None
         self._queue.clear()
 

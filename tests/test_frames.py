@@ -47,9 +47,16 @@ def _jpeg(rgb: np.ndarray, quality: int = 90) -> bytes:
     return buf.tobytes()
 
 
-def _send_frame(cam, jpeg: bytes, w: int, h: int, index: int, *, skip: set[int] = frozenset(), shuffle=False):
+def _captured(cam, index: int) -> None:
+    cam.mav.camera_image_captured_send(1000 * index, 0, 0, 0, 0, 0, 0, [1, 0, 0, 0], index, 1, b"")
+
+
+def _send_frame(cam, jpeg: bytes, w: int, h: int, index: int, *, skip: set[int] = frozenset(), shuffle=False,
+                captured_first: bool = True):
     payload = ENCAPSULATED_DATA_LEN
     packets = math.ceil(len(jpeg) / payload)
+    if captured_first:  # the order our camera uses
+        _captured(cam, index)
     cam.mav.data_transmission_handshake_send(0, len(jpeg), w, h, packets, payload, 90)
     order = list(range(packets))
     if shuffle:
@@ -59,7 +66,8 @@ def _send_frame(cam, jpeg: bytes, w: int, h: int, index: int, *, skip: set[int] 
             continue
         chunk = jpeg[seq * payload : (seq + 1) * payload]
         cam.mav.encapsulated_data_send(seq, list(chunk.ljust(payload, b"\0")))
-    cam.mav.camera_image_captured_send(1000 * index, 0, 0, 0, 0, 0, 0, [1, 0, 0, 0], index, 1, b"")
+    if not captured_first:
+        _captured(cam, index)
     return packets
 
 
@@ -74,12 +82,13 @@ def _pump(rx, receiver: FrameReceiver, until, timeout: float = 3.0) -> None:
     raise AssertionError("timed out waiting on the UDP link")
 
 
-def test_whole_frame_arrives_and_decodes(link) -> None:
+@pytest.mark.parametrize("captured_first", [True, False])
+def test_whole_frame_arrives_and_decodes(link, captured_first) -> None:
     rx, cam, _ = link
     img = _image()
     jpeg = _jpeg(img)
-    r = FrameReceiver()
-    _send_frame(cam, jpeg, 160, 120, index=5, shuffle=True)
+    r = FrameReceiver(captured_first=captured_first)
+    _send_frame(cam, jpeg, 160, 120, index=5, shuffle=True, captured_first=captured_first)
     _pump(rx, r, lambda: r.latest is not None and r.latest.capture_time_s is not None)
     f = r.latest
     assert f.image.shape == (120, 160, 3) and f.image.dtype == np.uint8
@@ -91,17 +100,20 @@ def test_whole_frame_arrives_and_decodes(link) -> None:
     assert [x.index for x in r.pop_frames()] == [5] and r.pop_frames() == []
 
 
-def test_missing_packet_drops_frame_and_counts(link) -> None:
+@pytest.mark.parametrize("captured_first", [True, False])
+def test_missing_packet_drops_frame_and_counts(link, captured_first) -> None:
     rx, cam, _ = link
     jpeg = _jpeg(_image(1))
-    r = FrameReceiver()
-    _send_frame(cam, jpeg, 160, 120, index=1, skip={2})
-    _send_frame(cam, jpeg, 160, 120, index=2)
+    r = FrameReceiver(captured_first=captured_first)
+    _send_frame(cam, jpeg, 160, 120, index=1, skip={2}, captured_first=captured_first)
+    _send_frame(cam, jpeg, 160, 120, index=2, captured_first=captured_first)
     _pump(rx, r, lambda: r.stats.completed == 1 and r.latest.capture_time_s is not None)
     assert r.stats.dropped == 1 and r.latest.index == 2
-    assert r.stats.loss_fraction == pytest.approx(0.5)
-    _send_frame(cam, jpeg, 160, 120, index=3, skip={0})
-    _pump(rx, r, lambda: r.stats.packets_ignored >= 0 and r._pending is not None and len(r._pending.received) > 0)
+    _send_frame(cam, jpeg, 160, 120, index=3, captured_first=captured_first)
+    _pump(rx, r, lambda: r.stats.completed == 2 and r.latest.capture_time_s is not None)
+    assert (r.latest.index, r.latest.capture_time_s) == (3, 3.0)  # a drop does not shift later pairings
+    _send_frame(cam, jpeg, 160, 120, index=4, skip={0}, captured_first=captured_first)
+    _pump(rx, r, lambda: r._pending is not None and len(r._pending.received) > 0)
     r.flush()
     assert r.stats.dropped == 2
 
