@@ -25,6 +25,8 @@ class FakeLockstepSim:
     def __init__(self, agent_port: int, *, tau_s: float = 0.3, dt_ms: int = 10) -> None:
         self.conn = connect(f"udpout:127.0.0.1:{agent_port}", source_system=1, source_component=1)
         self.tau, self.dt_ms = tau_s, dt_ms
+        self.frames_on = False  # a DATA_TRANSMISSION_HANDSHAKE request turns JPEG frames on
+        self.image_index = 0
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
         self.reset(0)
@@ -93,8 +95,32 @@ class FakeLockstepSim:
                 box = tuple(min(max(b, 0.0), 1.0) for b in box)
                 self._send_as(1, 100, self.conn.mav.camera_tracking_image_status_send, 1, 2, 4,
                               nan, nan, nan, *box)
+                self._frame(box)
                 return
         self._send_as(1, 100, self.conn.mav.camera_tracking_image_status_send, 0, 0, 0, *([nan] * 7))
+        self._frame(None)
+
+    def _frame(self, box) -> None:
+        """A sky-blue 160x120 JPEG with the intruder as a dark rectangle, over the image protocol."""
+        if not self.frames_on:
+            return
+        import cv2
+
+        w, h = 160, 120
+        img = np.full((h, w, 3), (200, 160, 90), np.uint8)  # BGR sky
+        if box is not None:
+            x0, y0, x1, y1 = box
+            cv2.rectangle(img, (int(x0 * w), int(y0 * h)), (max(int(x1 * w) - 1, int(x0 * w)),
+                          max(int(y1 * h) - 1, int(y0 * h))), (20, 20, 20), -1)
+        data = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, 90])[1].tobytes()
+        packets = -(-len(data) // 253)
+        mav = self.conn.mav
+        self._send_as(1, 100, mav.camera_image_captured_send, self.t_ms, 0, 1, 0, 0, 0, 0, [1, 0, 0, 0],
+                      self.image_index, 1, b"")
+        self._send_as(1, 100, mav.data_transmission_handshake_send, 0, len(data), w, h, packets, 253, 90)
+        for seq in range(packets):
+            self._send_as(1, 100, mav.encapsulated_data_send, seq, list(data[seq * 253:(seq + 1) * 253].ljust(253, b"\0")))
+        self.image_index += 1
 
     def _advance(self, ms: int) -> None:
         end = self.t_ms + ms
@@ -125,6 +151,8 @@ class FakeLockstepSim:
             if mtype == "SET_POSITION_TARGET_LOCAL_NED" and msg.target_system == 1:
                 self.cmd_body = np.array([msg.vx, msg.vy, msg.vz])
                 self.yaw_rate_cmd = msg.yaw_rate
+            elif mtype == "DATA_TRANSMISSION_HANDSHAKE":
+                self.frames_on = bool(msg.jpg_quality)
             elif mtype == "COMMAND_LONG":
                 result = 0
                 if msg.target_component == WC and msg.command == CMD_RESET:

@@ -69,3 +69,36 @@ def test_truncates_at_max_steps_and_passes_env_checker(env) -> None:
             break
     assert (steps, trunc) == (60, True) or term
     check_env(env, skip_render_check=True)
+
+
+class DarkBlobDetector:
+    """The test peer draws the intruder as a dark rectangle on a blue sky: threshold it."""
+
+    def detect(self, image):
+        import cv2
+
+        from agent.vision.types import Detection
+
+        mask = (image.max(axis=2) < 80).astype(np.uint8)
+        x, y, w, h = cv2.boundingRect(mask)
+        return [Detection((float(x), float(y), float(x + w), float(y + h)), 0.9)] if w and h else []
+
+
+def test_vision_source_reassembles_frames_and_detects() -> None:
+    port = _free_port()
+    env = ChaseEnv(EnvConfig(url=f"udpin:127.0.0.1:{port}", source="vision"), detector=DarkBlobDetector())
+    sim = FakeLockstepSim(port).start()
+    try:
+        obs, info = env.reset(options={"sim_seed": 5})
+        boxes = []
+        for _ in range(10):
+            obs, r, term, trunc, info = env.step(np.zeros(4, np.float32))
+            boxes.append(info["box"])
+        assert all(b is not None for b in boxes[2:])
+        stats = env.source.receiver.stats
+        assert stats.completed >= 10 and stats.lost == 0 and env.source.frames_processed >= 10
+        x0, y0, x1, y1 = boxes[-1]
+        assert 0 <= x0 < x1 <= 1 and 0 <= y0 < y1 <= 1
+    finally:
+        env.close()
+        sim.close()
