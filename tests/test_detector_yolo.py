@@ -13,6 +13,15 @@ from agent.vision.yolo_onnx import YoloOnnxDetector, decode_yolo, detect_layout
 NET = 320  # network input (square, like Ultralytics exports)
 
 
+@pytest.fixture(autouse=True, scope="module")
+def _one_thread():
+    # two OpenMP threads on the busy 2-core machines ran ~100x slower than one (spin-waits)
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
 class ConstantHead(torch.nn.Module):
     """Outputs a fixed tensor whatever the image (the input still feeds the graph so OpenCV keeps it)."""
 

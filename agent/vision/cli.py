@@ -21,8 +21,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     t.add_argument("--batch", type=int, default=32)
     t.add_argument("--lr", type=float, default=3e-3)
     t.add_argument("--seed", type=int, default=0)
-    t.add_argument("--threads", type=int, default=2, help="torch threads (the shared machines have 2 cores)")
+    t.add_argument("--threads", type=int, default=1, help="torch threads (1: on a busy 2-core machine 2 threads ran ~9x slower)")
     t.add_argument("--max-train-images", type=int, default=None)
+    t.add_argument("--crop", default="160x128", help="train on WxH crops (plus some full frames); 'none': full frames")
+    t.add_argument("--full-frame-p", type=float, default=0.15, help="share of images trained on the full frame")
 
     e = sub.add_parser("eval", help="precision / recall / mean IoU by distance band, and frames/s")
     e.add_argument("--data", type=Path, required=True)
@@ -45,8 +47,12 @@ def run(args: argparse.Namespace) -> int:
 def _train(args: argparse.Namespace) -> int:
     from agent.vision.train import TrainConfig, train
 
+    crop = None if args.crop.lower() == "none" else tuple(int(v) for v in args.crop.lower().split("x"))
+    if crop is not None and (len(crop) != 2 or crop[0] % 16 or crop[1] % 16):
+        raise SystemExit(f"--crop must be WxH with multiples of 16, got {args.crop}")
     cfg = TrainConfig(data=args.data, out=args.out, export=args.export, epochs=args.epochs, batch=args.batch,
-                      lr=args.lr, seed=args.seed, threads=args.threads, max_train_images=args.max_train_images)
+                      lr=args.lr, seed=args.seed, threads=args.threads, max_train_images=args.max_train_images,
+                      crop=crop, full_frame_p=args.full_frame_p)
     summary = train(cfg)
     print(json.dumps({k: summary[k] for k in ("best_epoch", "train_wall_s", "tuned_threshold")}, indent=2))
     return 0

@@ -34,10 +34,16 @@ class TrainConfig:
     weight_decay: float = 1e-4
     warmup_epochs: float = 1.0
     seed: int = 0
-    threads: int = 2
+    threads: int = 1  # measured: 2 threads on 2 shared cores run ~9x slower (OpenMP spin-waits)
     box_weight: float = 2.0
     max_train_images: int | None = None
     score_threshold: float = 0.3  # used for per-epoch metrics; the exported one is tuned on val
+    # Most of a frame is background: training on crops cuts the cost ~4x. Close (big) intruders and a
+    # share of all frames still train on the full frame, for the context and the real image borders.
+    crop: tuple[int, int] | None = (160, 128)  # (w, h), multiples of 16; None: full frames only
+    full_frame_p: float = 0.15
+    big_box_px: float = 56.0  # a box wider or taller than this always trains on the full frame
+    crop_on_target_p: float = 0.75
     net: NetConfig = field(default_factory=NetConfig)
     augment: AugmentConfig = field(default_factory=AugmentConfig)
 
@@ -53,9 +59,47 @@ class ImageCache:
             self.images[k] = s.load_rgb()
 
 
+def _crop(img: np.ndarray, boxes: np.ndarray, size: tuple[int, int], rng: np.random.Generator,
+          on_target_p: float) -> tuple[np.ndarray, np.ndarray]:
+    h, w = img.shape[:2]
+    cw, ch = size
+    if len(boxes) and rng.random() < on_target_p:
+        b = boxes[int(rng.integers(len(boxes)))]
+        cx, cy = (b[0] + b[2]) / 2, (b[1] + b[3]) / 2
+        x0 = int(np.clip(rng.uniform(cx - cw + 8, cx - 8), 0, w - cw))
+        y0 = int(np.clip(rng.uniform(cy - ch + 8, cy - 8), 0, h - ch))
+    else:
+        x0, y0 = int(rng.integers(0, w - cw + 1)), int(rng.integers(0, h - ch + 1))
+    out = boxes.copy()
+    if len(out):
+        area0 = (out[:, 2] - out[:, 0]) * (out[:, 3] - out[:, 1])
+        out[:, [0, 2]] = (out[:, [0, 2]] - x0).clip(0, cw)
+        out[:, [1, 3]] = (out[:, [1, 3]] - y0).clip(0, ch)
+        area1 = (out[:, 2] - out[:, 0]) * (out[:, 3] - out[:, 1])
+        out = out[(area1 > 0.4 * area0) & (out[:, 2] - out[:, 0] > 0.5) & (out[:, 3] - out[:, 1] > 0.5)]
+    return img[y0 : y0 + ch, x0 : x0 + cw], out
+
+
+def plan_batches(samples: list[Sample], cfg: TrainConfig, epoch: int, size: tuple[int, int]) -> list[tuple[np.ndarray, bool]]:
+    """This epoch's batches: (image indices, is_crop), crops and full frames never mixed in one batch."""
+    rng = np.random.default_rng([cfg.seed, epoch, 7])
+    order = rng.permutation(len(samples))
+    if cfg.crop is None or tuple(cfg.crop) == size:
+        return [(order[b : b + cfg.batch], False) for b in range(0, len(order) - cfg.batch + 1, cfg.batch)]
+    big = np.array([len(s.boxes_px) > 0 and float(np.max(np.maximum(s.boxes_px[:, 2] - s.boxes_px[:, 0],
+                    s.boxes_px[:, 3] - s.boxes_px[:, 1]))) > cfg.big_box_px for s in samples])
+    full = big[order] | (rng.random(len(order)) < cfg.full_frame_p)
+    batches = [(order[full][b : b + cfg.batch], False) for b in range(0, int(full.sum()), cfg.batch)]
+    batches += [(order[~full][b : b + cfg.batch], True) for b in range(0, int((~full).sum()), cfg.batch)]
+    batches = [b for b in batches if len(b[0]) >= max(2, cfg.batch // 4)]
+    return [batches[k] for k in rng.permutation(len(batches))]
+
+
 def make_batch(cache: ImageCache, samples: list[Sample], idx: np.ndarray, cfg: TrainConfig, epoch: int,
-               train: bool) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+               train: bool, crop: bool = False) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
     h, w = cache.images.shape[1:3]
+    if crop:
+        w, h = cfg.crop
     oh, ow = h // STRIDE, w // STRIDE
     imgs = np.empty((len(idx), h, w, 3), np.uint8)
     heat = np.empty((len(idx), 1, oh, ow), np.float32)
@@ -67,6 +111,8 @@ def make_batch(cache: ImageCache, samples: list[Sample], idx: np.ndarray, cfg: T
             # one generator per (seed, epoch, image): the run is reproducible whatever the batch order
             rng = np.random.default_rng([cfg.seed, epoch, int(i)])
             img, boxes = augment(img, boxes, rng, cfg.augment)
+            if crop:
+                img, boxes = _crop(img, boxes, cfg.crop, rng, cfg.crop_on_target_p)
         imgs[k] = img
         heat[k], box_t[k], wgt[k] = targets.encode(boxes, oh, ow, STRIDE)
     # NHWC memory as channels_last: ~1.6x faster convolutions on CPU than NCHW here
@@ -130,7 +176,7 @@ def train(cfg: TrainConfig) -> dict:
     decay = [p for n, p in model.named_parameters() if p.ndim > 1]
     no_decay = [p for n, p in model.named_parameters() if p.ndim <= 1]
     opt = torch.optim.AdamW([{"params": decay, "weight_decay": cfg.weight_decay}, {"params": no_decay, "weight_decay": 0.0}], lr=cfg.lr)
-    steps = max(1, len(train_s) // cfg.batch)
+    steps = len(plan_batches(train_s, cfg, 0, (w, h)))
     best_key, best_epoch, history = -1.0, -1, []
     metrics_path = cfg.out / "metrics.jsonl"
     metrics_path.write_text("")
@@ -138,12 +184,11 @@ def train(cfg: TrainConfig) -> dict:
     step = 0
     for epoch in range(cfg.epochs):
         model.train()
-        order = np.random.default_rng([cfg.seed, epoch, 7]).permutation(len(train_s))
-        bar = tqdm(range(steps), desc=f"epoch {epoch + 1}/{cfg.epochs}", mininterval=5)
+        plan = plan_batches(train_s, cfg, epoch, (w, h))
+        bar = tqdm(plan, desc=f"epoch {epoch + 1}/{cfg.epochs}", mininterval=5)
         run_heat = run_box = 0.0
-        for b in bar:
-            idx = order[b * cfg.batch : (b + 1) * cfg.batch]
-            x, heat, box_t, wgt = make_batch(train_c, train_s, idx, cfg, epoch, train=True)
+        for b, (idx, is_crop) in enumerate(bar):
+            x, heat, box_t, wgt = make_batch(train_c, train_s, idx, cfg, epoch, train=True, crop=is_crop)
             for g in opt.param_groups:
                 g["lr"] = _lr_at(cfg, step, steps)
             out = model(x)
