@@ -78,12 +78,15 @@ class _SingleSampleRenderer(Renderer):
         depth = None
         if self.read_depth:
             zbuf = GL.glReadPixels(0, 0, width, height, GL.GL_DEPTH_COMPONENT, GL.GL_FLOAT)
-            z = np.frombuffer(zbuf, dtype=np.float32).reshape(height, width)[::-1]
-            cam = scene.main_camera_node.camera
-            n, f = cam.znear, cam.zfar
-            ndc = 2.0 * z.astype(np.float64) - 1.0
-            depth = np.where(z < 1.0, 2.0 * n * f / (f + n - ndc * (f - n)), 0.0).astype(np.float32)
+            depth = np.frombuffer(zbuf, dtype=np.float32).reshape(height, width)[::-1]
         return color, depth
+
+
+def linear_depth(z: np.ndarray, znear: float, zfar: float) -> np.ndarray:
+    """Window z (0..1) -> distance along the optical axis in metres; 0 where nothing was drawn."""
+    ndc = 2.0 * z.astype(np.float64) - 1.0
+    d = 2.0 * znear * zfar / (zfar + znear - ndc * (zfar - znear))
+    return np.where(z < 1.0, d, 0.0)
 
 
 class FastOffscreenRenderer(pyrender.OffscreenRenderer):
@@ -97,7 +100,8 @@ class FastOffscreenRenderer(pyrender.OffscreenRenderer):
 
     def render_rgb(self, scene: pyrender.Scene, flags: int, *, depth: bool = False,
                    seg_node_map: dict | None = None) -> tuple[np.ndarray, np.ndarray | None]:
-        """Render: (H, W, 3) uint8 colour and, when depth=True, (H, W) float32 linear depth (0 = nothing)."""
+        """Render: (H, W, 3) uint8 colour and, when depth=True, the (H, W) float32 depth buffer as
+        stored (window z in 0..1, 1 = nothing drawn; see ``linear_depth``)."""
         self._renderer.read_depth = depth
         return self.render(scene, flags, seg_node_map=seg_node_map)
 

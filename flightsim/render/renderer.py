@@ -162,21 +162,43 @@ class ChaseRenderer:
         rgb, _ = self._context().render_rgb(self._pr, RenderFlags.FLAT)
         return RenderedFrame(rgb, self.truth(chaser, intruder))
 
-    def render_depth(self, chaser: Pose, intruder: Pose, time_s: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-        """Colour and linear depth (metres along the optical axis, 0 where only sky)."""
+    def render_depth(self, chaser: Pose, intruder: Pose, time_s: float = 0.0, *, raw: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """Colour and depth: metres along the optical axis (0 where only sky), or with ``raw`` the
+        depth buffer as stored (0..1, cheaper, same order)."""
         self._pose_nodes(chaser, intruder, time_s)
-        rgb, depth = self._context().render_rgb(self._pr, RenderFlags.FLAT, depth=True)
-        return rgb, depth
+        rgb, z = self._context().render_rgb(self._pr, RenderFlags.FLAT, depth=True)
+        return rgb, (z if raw else gl.linear_depth(z, self.camera.znear_m, self.camera.zfar_m))
 
     def segmentation(self, chaser: Pose, intruder: Pose) -> np.ndarray:
         """(H, W) bool: the pixels the intruder covers, drawn alone (no occlusion)."""
+        return self.segmentation_depth(chaser, intruder, depth=False)[0]
+
+    def segmentation_depth(self, chaser: Pose, intruder: Pose, depth: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
+        """The intruder drawn alone: (H, W) bool mask and, if asked, its raw depth buffer (0..1)."""
         self._pose_nodes(chaser, intruder, 0.0)
         self._intruder_seg.mesh.is_visible = True
         try:
-            rgb, _ = self._context().render_rgb(self._pr, RenderFlags.SEG, seg_node_map={self._intruder_seg: (255, 255, 255)})
+            rgb, z = self._context().render_rgb(self._pr, RenderFlags.SEG, depth=depth,
+                                                seg_node_map={self._intruder_seg: (255, 255, 255)})
         finally:
             self._intruder_seg.mesh.is_visible = False
-        return rgb[..., 0] > 127
+        return rgb[..., 0] > 127, z
+
+    def occluded_fraction(self, chaser: Pose, intruder: Pose, time_s: float, scene_z: np.ndarray | None = None) -> float:
+        """Share of the intruder's pixels hidden behind terrain, trees or cars (0 when none drawn).
+
+        ``scene_z``: the raw depth buffer of the full frame (``render_depth(..., raw=True)``) if at hand."""
+        if scene_z is None:
+            _, scene_z = self.render_depth(chaser, intruder, time_s, raw=True)
+        mask, own_z = self.segmentation_depth(chaser, intruder)
+        drawn = int(mask.sum())
+        if drawn == 0:
+            return 0.0
+        n, f = self.camera.znear_m, self.camera.zfar_m
+        scene_m = gl.linear_depth(scene_z[mask], n, f)
+        own_m = gl.linear_depth(own_z[mask], n, f)
+        hidden = scene_m < own_m - 0.05  # something else is in front of the intruder's surface there
+        return float(hidden.sum()) / drawn
 
     def _context(self) -> gl.FastOffscreenRenderer:
         return gl.shared_offscreen(self.camera.width, self.camera.height)

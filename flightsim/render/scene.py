@@ -113,7 +113,12 @@ def _terrain_mesh(cfg: SceneConfig, terrain: Terrain, light: Lighting, rng: np.r
     S, A = np.meshgrid(along, across, indexing="ij")
     N, E = road.point(S, A)
     up = terrain.height_up(N, E)
-    normals = terrain.normals_ned(N, E)
+    # Normals from the grid itself (what is drawn), rotated from road axes into north/east.
+    dh_ds, dh_da = np.gradient(up, along, across)
+    ux, uy = road.direction_ne
+    dh_dn, dh_de = dh_ds * ux - dh_da * uy, dh_ds * uy + dh_da * ux
+    normals = np.stack([-dh_dn, -dh_de, -np.ones_like(up)], axis=-1)
+    normals /= np.linalg.norm(normals, axis=-1, keepdims=True)
     # Albedo: grass that varies in patches, rock on steep slopes, snow high up, a gravel shoulder.
     grass = np.array([rng.uniform(0.22, 0.40), rng.uniform(0.38, 0.46), rng.uniform(0.12, 0.22)])
     dry = grass * np.array([1.35, 1.05, 1.2])
@@ -215,16 +220,15 @@ def _forest(cfg: SceneConfig, terrain: Terrain, light: Lighting, rng: np.random.
     ph = rng.uniform(0, 2 * np.pi, 4)
     density = sum(np.sin(n * k[i, 0] + e * k[i, 1] + ph[i]) for i in range(4)) / 2.0
     _, across = road.along_across(n, e)
-    up = terrain.height_up(n, e)
-    slope = 1.0 / np.abs(terrain.normals_ned(n, e)[:, 2])
     keep = (
         (rng.uniform(0, 1, m) < smoothstep(-0.3, 0.5, density))
         & (np.abs(across) > road.half_width_m + 8.0)
         & (np.maximum(np.abs(n), np.abs(e)) > cfg.clearing_half_m)
-        & (slope < 1.5)
-        & (up < 260.0)
     )
-    idx = np.flatnonzero(keep)[: cfg.n_trees]
+    n, e = n[keep], e[keep]
+    up = terrain.height_up(n, e)
+    slope = 1.0 / np.abs(terrain.normals_ned(n, e)[:, 2])  # 1/cos: no trees on cliffs or above the tree line
+    idx = np.flatnonzero((slope < 1.5) & (up < 260.0))[: cfg.n_trees]
     n, e, up = n[idx], e[idx], up[idx]
     t = len(idx)
     height = rng.uniform(6.0, 18.0, t)
