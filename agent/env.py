@@ -170,8 +170,12 @@ class ChaseEnv(gym.Env):
         a = clip_action(action)
         cmd = scale_action(a, self.config.action_scale)
         v = self.vehicle
-        v.send_velocity_body(cmd.forward_mps, cmd.right_mps, cmd.down_mps, cmd.yaw_rate_rads)
-        self._wait_one_period()
+        setpoint = (cmd.forward_mps, cmd.right_mps, cmd.down_mps, cmd.yaw_rate_rads)
+        if self.config.lockstep:
+            v.advance(self._period_ms, setpoint=setpoint)
+        else:
+            v.send_velocity_body(*setpoint)
+            self._wait_one_period()
         t = v.telemetry
         box = self.source.box()
         distance = self.distance_m()

@@ -26,12 +26,13 @@ rewards and metrics; it must never enter an observation.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import time
 from collections import deque
 from dataclasses import dataclass, field
-from typing import Any, Callable, Iterable
+from typing import Any, Callable, Iterable, Iterator
 
 import numpy as np
 
@@ -75,6 +76,14 @@ MSG_GLOBAL_POSITION_INT, MSG_HOME_POSITION, MSG_EXTENDED_SYS_STATE = 33, 242, 24
 
 def mode_name(mode: int | None) -> str:
     return "unknown" if mode is None else MODE_NAMES.get(mode, f"mode {mode}")
+
+
+class _Cork:
+    def __init__(self) -> None:
+        self.buf = bytearray()
+
+    def write(self, data: bytes) -> None:
+        self.buf += data
 
 
 class VehicleError(RuntimeError):
@@ -599,8 +608,25 @@ class MavlinkVehicle:
             self.wait_until(lambda: not self.armed, timeout_s, "landing and disarm")
 
     # -- simulator only ---------------------------------------------------------------------------
-    def advance(self, ms: int) -> list[Any]:
-        """Lockstep: simulate ``ms`` milliseconds; return every message that arrived before the ack."""
+    @contextlib.contextmanager
+    def corked(self) -> Iterator[None]:
+        """Messages sent inside the block leave in one datagram at its end (one syscall, one wake-up
+        of the peer: on a loaded machine a UDP send costs a context switch)."""
+        real, cork = self.mav.file, _Cork()
+        self.mav.file = cork
+        try:
+            yield
+        finally:
+            self.mav.file = real
+            if cork.buf:
+                real.write(bytes(cork.buf))
+
+    def advance(self, ms: int, setpoint: tuple[float, float, float, float] | None = None) -> list[Any]:
+        """Lockstep: simulate ``ms`` milliseconds; return every message that arrived before the ack.
+
+        ``setpoint`` (forward, right, down, yaw rate), if given, goes out in the same datagram just
+        before the command, so it applies to the whole span.
+        """
         ms = int(ms)
         if not 1 <= ms <= wc.MAX_ADVANCE_MS:
             raise ValueError(f"advance span must be 1..{wc.MAX_ADVANCE_MS} ms, got {ms}")
@@ -608,7 +634,10 @@ class MavlinkVehicle:
         self._collect = collected = []
         try:
             self._acks.clear()
-            self.mav.command_long_send(sysid, wc.WORLD_CONTROL_COMPID, wc.CMD_ADVANCE, 0, ms, 0, 0, 0, 0, 0, 0)
+            with self.corked():
+                if setpoint is not None:
+                    self.send_velocity_body(*setpoint)
+                self.mav.command_long_send(sysid, wc.WORLD_CONTROL_COMPID, wc.CMD_ADVANCE, 0, ms, 0, 0, 0, 0, 0, 0)
             deadline = time.monotonic() + self.config.advance_timeout_s
             ack = self._wait_ack(wc.CMD_ADVANCE, sysid, wc.WORLD_CONTROL_COMPID, deadline)
         finally:
