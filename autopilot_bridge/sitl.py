@@ -102,6 +102,14 @@ def _wrap_pi(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
+def _forget_listeners(store: ParameterStore, owner: Any) -> None:
+    """Drop the parameter listeners a discarded autopilot registered (bound methods of ``owner``),
+    so thousands of episode resets do not pile up dead listeners."""
+    listeners = getattr(store, "_listeners", None)  # ParameterStore has no public remove yet
+    if isinstance(listeners, list):
+        listeners[:] = [l for l in listeners if getattr(l, "__self__", None) is not owner]
+
+
 def _default_autopilot_factory(vehicle: Any, params: ParameterStore, home: GeoPoint, name: str) -> Any:
     from autopilot_bridge.autopilot import Autopilot
 
@@ -185,7 +193,11 @@ class Sitl:
         return stores
 
     def _boot_autopilots(self) -> None:
+        """Fresh autopilots (a reboot: every internal state new, so a seed replays bit for bit)."""
         for name in VEHICLE_NAMES:
+            old = self.autopilots.get(name)
+            if old is not None:
+                _forget_listeners(self.params[name], old)
             self.autopilots[name] = self._factory(self.world.vehicles[name], self.params[name], self.config.home, name)
 
     def add_step_hook(self, hook: StepHook) -> None:
@@ -273,13 +285,9 @@ class Sitl:
         self.endpoint.time_reset(self.world.time_s)
 
     def _place(self, name: str, pos: tuple[float, float, float], yaw: float, *, airborne: bool) -> None:
-        vehicle = self.world.vehicles[name]
-        if airborne:
-            vehicle.reset(pos, yaw, airborne=True, time_s=self.world.time_s)
-        else:
-            vehicle.reset((pos[0], pos[1], 0.0), yaw, airborne=False, time_s=self.world.time_s)
-        self.autopilots[name].place(np.array(pos if airborne else (pos[0], pos[1], vehicle.state.position_ned[2])),
-                                    yaw, airborne=airborne)
+        """The core's place() resets the physics too: hovering at rest, or on the ground at (n, e)."""
+        p = np.array(pos if airborne else (pos[0], pos[1], 0.0), dtype=float)
+        self.autopilots[name].place(p, yaw, airborne=airborne)
 
     def _set_pose(self, sysid: int, ned: tuple[float, float, float], yaw: float) -> None:
         name = next(n for n, s in self.sysids.items() if s == sysid)

@@ -67,6 +67,11 @@ class SitlHarness:
         self.thread = threading.Thread(target=self._run, name=f"sitl-I{self.instance}", daemon=True)
         self.thread.start()
         self.log: list = []  # every message received, in order
+        self._stash: list = []  # received while a command() waited for its ack
+        # udpin learns where to reply from the first datagram: the boot heartbeat at t = 0.
+        hb = self.mav.wait_heartbeat(timeout=10)
+        assert hb is not None, "no heartbeat from the SITL"
+        self.first_heartbeat = hb
 
     def _run(self) -> None:
         try:
@@ -95,12 +100,20 @@ class SitlHarness:
                 out.append(m)
         return out
 
-    def wait(self, predicate, timeout: float = 5.0, what: str = "message"):
+    def wait(self, predicate, timeout: float = 5.0, what: str = "message", *, keep: bool = False):
+        """The first message matching ``predicate`` (also among those a command() wait passed over);
+        with ``keep`` the others are kept for a later wait."""
+        for i, m in enumerate(self._stash):
+            if predicate(m):
+                del self._stash[i]
+                return m
         end = time.monotonic() + timeout
         while time.monotonic() < end:
             m = self.recv(0.1)
             if m is not None and predicate(m):
                 return m
+            if m is not None and keep:
+                self._stash.append(m)
         self.check()
         raise AssertionError(f"timed out waiting for {what}")
 
@@ -109,6 +122,7 @@ class SitlHarness:
         """Simulate ``ms`` (lockstep); returns every message that arrived before the ack."""
         from autopilot_bridge import world_control as wc
 
+        self._stash.clear()
         self.mav.mav.command_long_send(1, wc.WORLD_CONTROL_COMPID, wc.CMD_ADVANCE, 0, ms, 0, 0, 0, 0, 0, 0)
         out, end = [], time.monotonic() + timeout
         while time.monotonic() < end:
@@ -128,7 +142,7 @@ class SitlHarness:
         p = list(params) + [0.0] * (7 - len(params))
         self.mav.mav.command_long_send(sysid, compid, command, 0, *p)
         return self.wait(lambda m: m.get_type() == "COMMAND_ACK" and m.command == command
-                         and m.get_srcSystem() == sysid, timeout, f"COMMAND_ACK {command}")
+                         and m.get_srcSystem() == sysid, timeout, f"COMMAND_ACK {command}", keep=True)
 
     def advance_until(self, predicate, max_ms: int, step_ms: int = 100, what: str = "condition") -> float:
         """Advance in steps until ``predicate(messages_of_step)`` holds; returns sim seconds used."""

@@ -88,10 +88,8 @@ def handle_command(vc: "VehicleComponent", msg: MAVLinkMessage, link: "Link", no
 
 
 def _outcome(vc: "VehicleComponent", outcome: object) -> int:
-    """A core CommandOutcome -> MAV_RESULT; its text (if any) goes out as STATUSTEXT."""
-    text = getattr(outcome, "text", None)
-    if text:
-        vc.send_text(getattr(outcome, "severity", M.MAV_SEVERITY_WARNING), text)
+    """A core CommandOutcome -> MAV_RESULT. Its text is informational: the core queues its own
+    STATUSTEXTs (pop_statustexts), which go out after the ack."""
     return int(getattr(outcome, "result", outcome))
 
 
@@ -102,8 +100,7 @@ def set_mode_common(vc: "VehicleComponent", base_mode: float, custom_mode: float
     if not b & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
         return R_DENIED
     mode = _int(custom_mode, -1)
-    if mode < 0 or mode > 255:
-        vc.send_text(M.MAV_SEVERITY_WARNING, f"Mode change to {mode} failed: unknown mode")
+    if mode < 0:
         return R_FAILED
     return _outcome(vc, vc.ap.request_mode(mode))
 

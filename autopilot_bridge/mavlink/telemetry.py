@@ -161,7 +161,10 @@ def gps_global_origin(v: VehicleView, now: float, c: Context) -> MAVLinkMessage 
 
 
 def extended_sys_state(v: VehicleView, now: float, c: Context) -> MAVLinkMessage:
-    if v.land_complete:
+    core = v.landed_state()
+    if core is not None:
+        landed = core
+    elif v.land_complete:
         landed = M.MAV_LANDED_STATE_ON_GROUND
     elif v.is_landing():
         landed = M.MAV_LANDED_STATE_LANDING
@@ -259,7 +262,7 @@ def fence_status(v: VehicleView, now: float, c: Context) -> MAVLinkMessage | Non
 def position_target_local_ned(v: VehicleView, now: float, c: Context) -> MAVLinkMessage | None:
     pos, vel, acc, yaw, yaw_rate = v.target()
     if pos is None and vel is None and acc is None:
-        return None
+        return None  # ArduCopter sends it only in GUIDED
     mask = 0
     def vec(x, bits):  # noqa: E306
         nonlocal mask

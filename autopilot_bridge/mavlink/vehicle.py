@@ -55,7 +55,7 @@ class VehicleComponent(Component):
         self.ap = autopilot
         self.view = VehicleView(autopilot, self.origin)
         self.guided = GuidedInput(autopilot, self.origin)
-        self._last_home: GeoPoint | None = None
+        self._last_home: object = None
         self._next_timesync = 0.0
         self._next_battery = 0.0
 
@@ -64,6 +64,9 @@ class VehicleComponent(Component):
         return BASE_MODE_DISARMED | (M.MAV_MODE_FLAG_SAFETY_ARMED if self.view.armed else 0)
 
     def system_status(self, now: float) -> int:
+        core = self.view.system_status(now)
+        if core is not None:
+            return core
         if self.view.failsafe():
             return M.MAV_STATE_CRITICAL
         if now - float(getattr(self.ap, "boot_time_s", 0.0)) < INIT_TIME_S:
@@ -134,10 +137,11 @@ class VehicleComponent(Component):
             self.view.battery.update(now_s, self.view.throttle())
         for severity, text in ap.pop_statustexts():
             self.send_text(severity, text)
-        home = self.view.home()
-        if home is not None and home != self._last_home:  # set or moved (arming resets home)
-            self._last_home = home
-            self.send_home(None, now_s)
+        if self.view.home() is not None:
+            version = self.view.home_version()
+            if version != self._last_home:  # set or moved (arming resets home)
+                self._last_home = version
+                self.send_home(None, now_s)
         if now_s >= self._next_timesync:
             self._next_timesync = now_s + TIMESYNC_INTERVAL_S
             self.send(M.MAVLink_timesync_message(0, self._time_ns(now_s)))
@@ -162,7 +166,9 @@ class VehicleComponent(Component):
         t = msg.get_type()
         if t in GCS_TYPES and msg.get_srcSystem() == int(self.store.get("SYSID_MYGCS", 255) or 255):
             self._gcs_seen(now_s)
-        if t == "HEARTBEAT":
+            if t == "RC_CHANNELS_OVERRIDE" and hasattr(self.ap, "set_rc"):
+                self.ap.set_rc([getattr(msg, f"chan{i}_raw") for i in range(1, 9)])
+        if t in GCS_TYPES:
             return
         if t in ("COMMAND_LONG", "COMMAND_INT"):
             commands.handle_command(self, msg, link, now_s)

@@ -147,25 +147,42 @@ class VehicleView:
         return bool(getattr(self.ap, "takeoff_running", False))
 
     def target(self) -> tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None, float | None, float | None]:
-        """(pos_ned, vel_ned, acc_ned, yaw_rad, yaw_rate) the controller is tracking, where known."""
-        t = None
-        for name in ("position_target", "guided_target", "target"):
-            fn = getattr(self.ap, name, None)
-            if fn is not None:
-                t = fn() if callable(fn) else fn
-                break
+        """(pos_ned, vel_ned, acc_ned, yaw_rad, yaw_rate) GUIDED is tracking (None where not used).
+
+        From the core's ``position_target()`` (None outside GUIDED) and its type_mask.
+        """
+        fn = getattr(self.ap, "position_target", None)
+        t = fn() if callable(fn) else None
         if t is None:
             return None, None, None, None, None
-        get = (lambda k: t.get(k)) if isinstance(t, dict) else (lambda k: getattr(t, k, None))
-        return (get("pos_ned") if get("pos_ned") is not None else get("position_ned"),
-                get("vel_ned") if get("vel_ned") is not None else get("velocity_ned"),
-                get("acc_ned") if get("acc_ned") is not None else get("accel_ned"),
-                get("yaw_rad") if get("yaw_rad") is not None else get("yaw"),
-                get("yaw_rate_rads") if get("yaw_rate_rads") is not None else get("yaw_rate"))
+        mask = int(t.type_mask)
+
+        def pick(vec: Any, bits: int) -> np.ndarray | None:
+            if mask & bits:
+                return None
+            a = np.asarray(vec, dtype=float)
+            return a if np.all(np.isfinite(a)) else None
+        return pick(t.position_ned, 0x7), pick(t.velocity_ned, 0x38), pick(t.accel_ned, 0x1C0), None, None
 
     def throttle(self) -> float:
-        out = self.state.motor_outputs
-        return float(np.mean(out)) if self.armed else 0.0
+        """Collective 0..1 (VFR_HUD throttle, the battery model's load)."""
+        fn = getattr(self.ap, "throttle_pct", None)
+        if callable(fn):
+            return float(fn()) / 100.0
+        return float(np.mean(self.state.motor_outputs)) if self.armed else 0.0
+
+    def system_status(self, now_s: float) -> int | None:
+        fn = getattr(self.ap, "system_status", None)
+        return int(fn(now_s)) if callable(fn) else None
+
+    def landed_state(self) -> int | None:
+        fn = getattr(self.ap, "landed_state", None)
+        return int(fn()) if callable(fn) else None
+
+    def home_version(self) -> object:
+        """Changes whenever home is set or moved (the core counts; else the home value itself)."""
+        v = getattr(self.ap, "home_version", None)
+        return v if v is not None else self.home()
 
     # --- geodesy ------------------------------------------------------------------------------
     def lat_lon_alt(self) -> tuple[float, float, float]:

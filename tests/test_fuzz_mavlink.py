@@ -1,0 +1,250 @@
+"""Bad input: >= 100 000 random and mutated datagrams on every port of a running ``chase sitl``.
+
+The SITL runs as its own process (free-running, real time), the chaser hovering in GUIDED after a
+world-control reset. Garbage, truncated packets, bad CRCs and valid messages of every dialect message
+type with hostile field values (NaN, inf, huge, negative, random strings) go to both UDP sockets
+and, as byte streams, to several TCP connections (one of which never reads). Afterwards the process
+is alive, still answers commands, and the vehicles' telemetry stayed finite and physical.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import random
+import socket
+import struct
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+os.environ["MAVLINK20"] = "1"
+from pymavlink import mavutil  # noqa: E402
+
+from autopilot_bridge import world_control as wc  # noqa: E402
+from autopilot_bridge.mavlink.dialect import MAVLink, mavlink  # noqa: E402
+
+from conftest import free_sitl_instance  # noqa: E402
+
+M = mavlink
+ROOT = Path(__file__).resolve().parents[1]
+N_DATAGRAMS = 100_000
+HOSTILE_FLOATS = (float("nan"), float("inf"), -float("inf"), 0.0, -0.0, 1.0, -1.0, 1e38, -1e38, 3.4e38,
+                  1e-45, 999.0, 1001.0, -1001.0, 65535.0, 2989.0, 4.0, 9.0)
+# Message ids whose hostile values would be legitimate orders to leave the envelope (force disarm
+# is excluded by never drawing param2 = 21196) are still sent: the vehicle obeys ArduCopter's rules.
+NEVER = {M.MAVLINK_MSG_ID_PARAM_SET}  # random values on real names could detune the controllers
+
+
+def _hostile_value(rng: random.Random, ftype: str, length: int):
+    def one():
+        if ftype in ("float", "double"):
+            return rng.choice(HOSTILE_FLOATS) if rng.random() < 0.6 else rng.uniform(-2000, 2000)
+        if ftype == "char":
+            return bytes(rng.getrandbits(8) for _ in range(length or 1))
+        bits = {"int8_t": 8, "uint8_t": 8, "int16_t": 16, "uint16_t": 16, "int32_t": 32, "uint32_t": 32,
+                "int64_t": 64, "uint64_t": 64}[ftype]
+        v = rng.getrandbits(bits) if rng.random() < 0.7 else rng.choice((0, 1, 2, (1 << bits) - 1))
+        if ftype.startswith("int") and v >= 1 << (bits - 1):
+            v -= 1 << bits
+        return v
+    if ftype == "char":
+        return one()
+    return [one() for _ in range(length)] if length else one()
+
+
+def _hostile_message(rng: random.Random, ids: list[int]):
+    cls = M.mavlink_map[rng.choice(ids)]
+    lengths = dict(zip(cls.ordered_fieldnames, cls.array_lengths))
+    kwargs = {}
+    for name, ftype in zip(cls.fieldnames, cls.fieldtypes):
+        kwargs[name] = _hostile_value(rng, ftype, lengths.get(name, 0))
+        if name == "target_system" and rng.random() < 0.8:
+            kwargs[name] = rng.choice((0, 1, 2))
+        if name == "target_component" and rng.random() < 0.8:
+            kwargs[name] = rng.choice((0, 1, 100, 250))
+    if "param2" in kwargs and kwargs["param2"] == 21196.0:
+        kwargs["param2"] = 0.0
+    return cls(**kwargs)
+
+
+def _datagrams(rng: random.Random, n: int):
+    ids = [i for i in M.mavlink_map if i not in NEVER]
+    # weight the messages the vehicle acts on
+    hot = [M.MAVLINK_MSG_ID_COMMAND_LONG, M.MAVLINK_MSG_ID_COMMAND_INT, M.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED,
+           M.MAVLINK_MSG_ID_SET_POSITION_TARGET_GLOBAL_INT, M.MAVLINK_MSG_ID_SET_MODE, M.MAVLINK_MSG_ID_PARAM_REQUEST_READ,
+           M.MAVLINK_MSG_ID_MISSION_COUNT, M.MAVLINK_MSG_ID_MISSION_ITEM_INT, M.MAVLINK_MSG_ID_REQUEST_DATA_STREAM,
+           M.MAVLINK_MSG_ID_TIMESYNC, M.MAVLINK_MSG_ID_HEARTBEAT, M.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL]
+    enc = MAVLink(None, srcSystem=255, srcComponent=0)
+    valid_pool: list[bytes] = []
+    for i in range(n):
+        r = rng.random()
+        if r < 0.25 or not valid_pool:
+            ln = rng.choice((1, 2, 5, 10, 12, 20, 50, 100, 280, 281, 1000, 4000)) if rng.random() < 0.5 else rng.randrange(1, 300)
+            data = bytes(rng.getrandbits(8) for _ in range(ln))
+            if rng.random() < 0.3:
+                data = bytes([rng.choice((0xFD, 0xFE))]) + data
+            yield data
+        elif r < 0.45:  # mutated valid packet
+            b = bytearray(rng.choice(valid_pool))
+            for _ in range(rng.randrange(1, 4)):
+                b[rng.randrange(len(b))] = rng.getrandbits(8)
+            yield bytes(b)
+        elif r < 0.55:  # truncated or concatenated
+            b = rng.choice(valid_pool)
+            yield b[: rng.randrange(1, len(b))] if rng.random() < 0.7 else b + rng.choice(valid_pool)
+        elif r < 0.62:  # bad CRC
+            b = bytearray(rng.choice(valid_pool))
+            b[-1] ^= 0x5A
+            yield bytes(b)
+        else:  # valid, hostile values
+            msg = _hostile_message(rng, hot if rng.random() < 0.6 else ids)
+            enc.srcSystem = rng.choice((255, 255, 254, 1, 2, 0, 42))
+            enc.srcComponent = rng.choice((0, 190, 1, 250, 100))
+            try:
+                b = msg.pack(enc)
+            except Exception:  # noqa: BLE001 - a value pymavlink cannot pack (e.g. out-of-range int)
+                continue
+            enc.seq = (enc.seq + 1) % 256
+            if len(valid_pool) < 4000:
+                valid_pool.append(b)
+            else:
+                valid_pool[rng.randrange(len(valid_pool))] = b
+            yield b
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(900)
+def test_fuzz_every_port(tmp_path) -> None:
+    inst = free_sitl_instance()
+    extra_port = 15000 + 10 * inst + 7
+    logf = open(tmp_path / "sitl.log", "wb")
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.Popen([sys.executable, "-m", "chase", "-v", "sitl", "-I", str(inst), "--state-dir",
+                             str(tmp_path / "state"), "--out", f"127.0.0.1:{extra_port}",
+                             "--tlog", str(tmp_path / "fuzz.tlog")],
+                            stdout=logf, stderr=subprocess.STDOUT, env=env, cwd=str(tmp_path))
+    gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{14550 + 10 * inst}", source_system=255,
+                                     source_component=190, dialect="ardupilotmega")
+    extra = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    extra.bind(("127.0.0.1", extra_port))
+    extra.settimeout(10)
+    tcp_socks: list[socket.socket] = []
+    try:
+        hb = gcs.wait_heartbeat(timeout=30)
+        assert hb is not None and proc.poll() is None
+        _, extra_addr = extra.recvfrom(4096)  # where the second UDP output sends from
+        gcs_addr = gcs.last_address
+        # The chaser hovering in GUIDED, armed; telemetry at 10 Hz to watch its envelope.
+        gcs.mav.command_long_send(1, wc.WORLD_CONTROL_COMPID, wc.CMD_RESET, 0, 7, 1, 0, 0, 0, 0, 0)
+        ack = gcs.recv_match(type="COMMAND_ACK", blocking=True, timeout=10)
+        assert ack is not None and ack.command == wc.CMD_RESET and ack.result == 0
+        for sysid in (1, 2):
+            gcs.mav.request_data_stream_send(sysid, 0, M.MAV_DATA_STREAM_ALL, 10, 1)
+
+        # Send to every port: the default UDP output's socket, the --out socket, TCP connections.
+        udp = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        udp.setblocking(False)
+        for _ in range(3):
+            s = socket.create_connection(("127.0.0.1", 5760 + 10 * inst), timeout=5)
+            s.setblocking(False)
+            tcp_socks.append(s)  # tcp_socks[0] never reads: its queue must be bounded, not fatal
+        rng = random.Random(20240607)
+        worst = {"speed": 0.0, "tilt": 0.0, "nonfinite": 0}
+        sent = 0
+        t_start = time.monotonic()
+        for data in _datagrams(rng, N_DATAGRAMS):
+            target = gcs_addr if sent % 2 == 0 else extra_addr
+            try:
+                udp.sendto(data, target)
+            except (BlockingIOError, OSError):
+                time.sleep(0.002)
+            if sent % 7 == 0:
+                s = tcp_socks[1 + (sent // 7) % 2]
+                try:
+                    s.send(data)
+                except (BlockingIOError, OSError):
+                    pass
+            sent += 1
+            if sent % 200 == 0:
+                time.sleep(0.004)  # pace a little: the kernel would drop the rest anyway
+                for s in tcp_socks[1:]:
+                    try:
+                        while s.recv(65536):
+                            pass
+                    except (BlockingIOError, OSError):
+                        pass
+                _watch(gcs, worst)
+                assert proc.poll() is None, "SITL died during the fuzz"
+            if sent % 25_000 == 0 and sent:
+                # a peer that vanishes mid-stream
+                tcp_socks[2].close()
+                tcp_socks[2] = socket.create_connection(("127.0.0.1", 5760 + 10 * inst), timeout=5)
+                tcp_socks[2].setblocking(False)
+        elapsed = time.monotonic() - t_start
+        assert sent >= N_DATAGRAMS * 0.95
+
+        # Still alive and answering, still flying physically.
+        assert proc.poll() is None
+        deadline = time.monotonic() + 20
+        answered = False
+        while time.monotonic() < deadline and not answered:
+            gcs.mav.command_long_send(1, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
+                                      0, 0, 0, 0, 0, 0)
+            end = time.monotonic() + 1.0
+            while time.monotonic() < end:
+                m = gcs.recv_match(blocking=True, timeout=0.2)
+                if m is not None and m.get_type() == "COMMAND_ACK" and m.command == M.MAV_CMD_REQUEST_MESSAGE \
+                        and m.get_srcSystem() == 1:
+                    answered = True
+                    break
+                if m is not None:
+                    _watch_msg(m, worst)
+        assert answered, "SITL stopped answering after the fuzz"
+        hb = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=5)
+        assert hb is not None
+        status = gcs.recv_match(type="SYS_STATUS", blocking=True, timeout=5)
+        assert worst["nonfinite"] == 0
+        assert worst["speed"] < 60.0, worst
+        print(f"fuzz: {sent} datagrams in {elapsed:.1f} s; worst speed {worst['speed']:.1f} m/s, "
+              f"tilt {math.degrees(worst['tilt']):.0f} deg; SYS_STATUS errors_comm "
+              f"{status.errors_comm if status else '?'}")
+    finally:
+        for s in tcp_socks:
+            s.close()
+        gcs.close()
+        extra.close()
+        if proc.poll() is None:
+            proc.terminate()
+            try:
+                proc.wait(15)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+        logf.close()
+    assert proc.returncode == 0, (tmp_path / "sitl.log").read_text()[-3000:]
+    # The tlog of the run reads back.
+    conn = mavutil.mavlink_connection(str(tmp_path / "fuzz.tlog"), dialect="ardupilotmega")
+    assert conn.recv_match(type="HEARTBEAT") is not None
+
+
+def _watch(gcs, worst) -> None:
+    while (m := gcs.recv_match(blocking=False)) is not None:
+        _watch_msg(m, worst)
+
+
+def _watch_msg(m, worst) -> None:
+    t = m.get_type()
+    if t == "LOCAL_POSITION_NED":
+        vals = (m.x, m.y, m.z, m.vx, m.vy, m.vz)
+        if not all(math.isfinite(v) for v in vals):
+            worst["nonfinite"] += 1
+        else:
+            worst["speed"] = max(worst["speed"], math.sqrt(m.vx ** 2 + m.vy ** 2 + m.vz ** 2))
+    elif t == "ATTITUDE":
+        if not all(math.isfinite(v) for v in (m.roll, m.pitch, m.yaw)):
+            worst["nonfinite"] += 1
+        else:
+            worst["tilt"] = max(worst["tilt"], abs(m.roll), abs(m.pitch))
