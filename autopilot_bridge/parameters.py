@@ -96,9 +96,18 @@ DEFAULT_PARAMS: tuple[ParamDef, ...] = (
     _p("ATC_RAT_PIT_P", 0.135, REAL32, 0.01, 0.5),
     _p("ATC_RAT_PIT_I", 0.135, REAL32, 0.01, 2.0),
     _p("ATC_RAT_PIT_D", 0.0036, REAL32, 0.0, 0.05),
-    _p("ATC_RAT_YAW_P", 0.18, REAL32, 0.1, 2.5),
-    _p("ATC_RAT_YAW_I", 0.018, REAL32, 0.01, 1.0),
+    # Yaw rate gains tuned for the flightsim Iris (ArduCopter defaults 0.18 / 0.018): its rotor drag
+    # gives ~4 rad/s^2 per unit of yaw demand, several times less than ArduPilot's SITL frame, and the
+    # default P left a 0.7 rad/s rate-loop bandwidth that let the yaw angle loop oscillate.
+    _p("ATC_RAT_YAW_P", 1.0, REAL32, 0.1, 2.5),
+    _p("ATC_RAT_YAW_I", 0.1, REAL32, 0.01, 1.0),
     _p("ATC_RAT_YAW_D", 0.0, REAL32, 0.0, 0.02),
+    _p("ATC_RAT_RLL_IMAX", 0.5, REAL32, 0.0, 1.0),
+    _p("ATC_RAT_PIT_IMAX", 0.5, REAL32, 0.0, 1.0),
+    _p("ATC_RAT_YAW_IMAX", 0.5, REAL32, 0.0, 1.0),
+    _p("ATC_INPUT_TC", 0.15, REAL32, 0.0, 1.0, "s", "Attitude control input time constant"),
+    _p("ATC_THR_MIX_MIN", 0.1, REAL32, 0.1, 0.25, desc="Throttle mix minimum (landing)"),
+    _p("ATC_THR_MIX_MAX", 0.5, REAL32, 0.5, 0.9, desc="Throttle mix maximum (flight)"),
     # motors
     _p("MOT_SPIN_ARM", 0.10, REAL32, 0.0, 0.2, desc="Motor spin when armed"),
     _p("MOT_SPIN_MIN", 0.15, REAL32, 0.0, 0.3, desc="Motor spin minimum"),
@@ -106,6 +115,10 @@ DEFAULT_PARAMS: tuple[ParamDef, ...] = (
     _p("MOT_THST_HOVER", 0.35, REAL32, 0.125, 0.6875, desc="Thrust hover value (learned)"),
     _p("MOT_THST_EXPO", 0.65, REAL32, -1.0, 1.0),
     _p("MOT_HOVER_LEARN", 2, INT8, 0, 2),
+    _p("MOT_SPOOL_TIME", 0.5, REAL32, 0.05, 2.0, "s", "Time to spool the motors up to full range"),
+    _p("MOT_YAW_HEADROOM", 200, INT16, 0, 500, "PWM", "Headroom reserved for yaw control"),
+    _p("TKOFF_SLEW_TIME", 2.0, REAL32, 0.25, 5.0, "s", "Throttle slew time during takeoff"),
+    _p("TKOFF_THR_MAX", 0.9, REAL32, 0.0, 1.0, desc="Maximum throttle before liftoff is assumed"),
     # GUIDED
     _p("GUID_TIMEOUT", 3.0, REAL32, 0.1, 5.0, "s", "Guided mode timeout for velocity/acceleration/angle targets"),
     _p("GUID_OPTIONS", 0, INT32, 0, 2**16 - 1, desc="Guided mode options bitmask"),
@@ -122,6 +135,7 @@ DEFAULT_PARAMS: tuple[ParamDef, ...] = (
     _p("RTL_SPEED", 0, INT16, 0, 2000, "cm/s"),
     _p("RTL_LOIT_TIME", 5000, INT32, 0, 60000, "ms"),
     _p("RTL_CLIMB_MIN", 0, INT16, 0, 3000, "cm"),
+    _p("RTL_CONE_SLOPE", 3.0, REAL32, 0.0, 10.0, desc="RTL cone slope (0 = off)"),
     _p("LOIT_SPEED", 1250, REAL32, 20, 3500, "cm/s"),
     _p("LOIT_ACC_MAX", 500, REAL32, 100, 981, "cm/s/s"),
     _p("LOIT_BRK_ACCEL", 250, REAL32, 25, 250, "cm/s/s"),
@@ -145,6 +159,7 @@ DEFAULT_PARAMS: tuple[ParamDef, ...] = (
     _p("BATT_MONITOR", 4, INT8, 0, 30),
     _p("BATT_CAPACITY", 3300, INT32, 0, 1_000_000, "mAh"),
     _p("BATT_LOW_VOLT", 10.5, REAL32, 0, 100, "V"),
+    _p("BATT_LOW_TIMER", 10, INT8, 0, 120, "s", "Low voltage timeout before the failsafe triggers"),
     _p("BATT_CRT_VOLT", 0, REAL32, 0, 100, "V"),
     _p("BATT_FS_LOW_ACT", 0, INT8, 0, 6),
     _p("BATT_FS_CRT_ACT", 0, INT8, 0, 6),
