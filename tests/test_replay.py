@@ -307,3 +307,38 @@ def test_replay_with_camera_frames_records_them(tmp_path: Path, monkeypatch: pyt
     assert len(frames) == 40
     # the fake's sky is BGR (200, 160, 90): the video shows the camera, not the synthetic background
     assert frames[-1][400, 100, 0] > 150
+
+
+def test_replay_all_prints_one_table_and_writes_a_summary(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    from chase.replay import run_all
+
+    port = _free_port()
+    sim = FakeLockstepSim(port)
+    cfg = ReplayConfig(policy="pid", connect=f"udpin:127.0.0.1:{port}", duration_s=1.0, out=tmp_path / "all",
+                       video=False, progress=False)
+    threading.Timer(0.3, sim.start).start()
+    try:
+        code, rows, out_dir = run_all(cfg, names=["straight_line", "zigzag"])
+    finally:
+        sim.close()
+    assert code == 0 and out_dir == tmp_path / "all"
+    assert [r["mission"] for r in rows] == ["straight_line", "zigzag"] and [r["seed"] for r in rows] == [1, 2]
+    summary = json.loads((out_dir / "summary.json").read_text())
+    assert [r["steps"] for r in summary] == [10, 10]
+    assert len(_csv_rows(out_dir / "summary.csv")) == 2
+    for r in rows:
+        assert (Path(r["run_dir"]) / "metrics.json").is_file()
+    table = format_table(rows).splitlines()
+    assert table[2].startswith("straight_line") and table[3].startswith("zigzag")
+
+
+def test_replay_all_checks_every_mission_first(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from chase import replay
+
+    def boom(*a: object, **k: object) -> None:
+        raise AssertionError("nothing may start before every mission is validated")
+
+    monkeypatch.setattr(replay, "run_replay", boom)
+    with pytest.raises(BadInput, match="no such mission"):
+        replay.run_all(ReplayConfig(policy="pid", out=tmp_path / "all"), names=["zigzag", "nope"])
+    assert not (tmp_path / "all").exists()
