@@ -58,7 +58,7 @@ class DatasetConfig:
     empty_fraction: float = 0.1
     augment_probability: float = 0.5
     workers: int = 1
-    n_trees: int = 2500
+    n_trees: int = 1500
 
     def __post_init__(self) -> None:
         if self.images < 1:

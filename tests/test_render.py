@@ -115,3 +115,20 @@ def test_bad_poses_raise_before_drawing(renderer, bad: Pose) -> None:
         renderer.render(CHASER, bad)
     with pytest.raises(ValueError):
         renderer.render(CHASER, POSES[0], float("nan"))
+
+
+def test_snapshot_command_writes_the_view_with_its_box(tmp_path) -> None:
+    import argparse
+
+    import cv2
+
+    from flightsim import snapshot
+
+    parser = argparse.ArgumentParser()
+    snapshot.add_arguments(parser)
+    out = tmp_path / "view.png"
+    assert snapshot.run(parser.parse_args(["--seed", "7", "--out", str(out), "--width", "160", "--height", "120"])) == 0
+    image = cv2.imread(str(out))
+    assert image.shape == (120, 160, 3)
+    red = (image[..., 2] > 200) & (image[..., 1] < 90) & (image[..., 0] < 90)
+    assert red.sum() > 20  # the drawn box

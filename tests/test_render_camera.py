@@ -16,9 +16,14 @@ CAM = CameraConfig(width=320, height=240, hfov_deg=90.0, mount_offset_m=(0.0, 0.
 
 @pytest.fixture(scope="module")
 def projector() -> IntruderProjector:
+    return IntruderProjector.iris()
+
+
+def test_iris_projector_is_the_quad_mesh() -> None:
     soup = quad_soup()
     pts = hull_points(soup)
-    return IntruderProjector(pts, mesh_edges(soup, pts))
+    assert np.array_equal(IntruderProjector.iris().points_body, pts)
+    assert np.array_equal(IntruderProjector.iris().edges, mesh_edges(soup, pts))
 
 
 def _px(chaser: Pose, point_ned, cam: CameraConfig = CAM) -> np.ndarray:
@@ -124,6 +129,14 @@ def test_terrain_flat_at_home_and_hilly_elsewhere() -> None:
     heights = scene.terrain_height(*np.meshgrid(far, far))
     assert heights.std() > 2.0 and heights.min() < -50.0  # hills and at least one mountain
     assert isinstance(scene.terrain_height(500.0, 200.0), float)
+
+
+def test_terrain_alone_matches_the_scene() -> None:
+    from flightsim.render.scene import scene_terrain
+
+    cfg = SceneConfig(seed=4, n_trees=20)
+    pts = np.random.default_rng(0).uniform(-2000, 2000, (2, 500))
+    assert np.array_equal(scene_terrain(cfg).height_down(*pts), build_scene(cfg).terrain_height(*pts))
 
 
 def test_scene_is_a_function_of_its_seed() -> None:

@@ -23,13 +23,13 @@ MeshArrays = tuple[np.ndarray, np.ndarray, np.ndarray]  # positions (N,3) f32, c
 class SceneConfig:
     seed: int = 0
     extent_m: float = 3000.0  # terrain half size
-    grid_along: int = 120
-    grid_across_side: int = 56
+    grid_along: int = 100
+    grid_across_side: int = 48
     flat_half_m: float = 60.0  # |n|, |e| below this: ground at down = 0
     clearing_half_m: float = 25.0  # no trees this close to home
-    n_trees: int = 2500
-    forest_radius_m: float = 800.0
-    tree_lod_m: float = 250.0  # trees farther from home than this get the 4-triangle model
+    n_trees: int = 1500
+    forest_radius_m: float = 450.0  # trees drawn within this of home; forest beyond is a canopy tint
+    tree_lod_m: float = 200.0  # trees farther from home than this get the 4-triangle model
     n_cars: int = 8
     road_length_m: float = 3000.0  # cars wrap around on [-L/2, L/2]
 
@@ -88,6 +88,23 @@ class Scene:
         return out
 
 
+@dataclass(frozen=True)
+class ForestField:
+    """Where forest grows: a smooth field; trees are drawn near home, a dark canopy tint beyond."""
+
+    k: np.ndarray  # (4, 2) wave vectors
+    phase: np.ndarray  # (4,)
+
+    @staticmethod
+    def sample(rng: np.random.Generator) -> "ForestField":
+        return ForestField(rng.uniform(0.006, 0.02, (4, 2)) * rng.choice([-1, 1], (4, 2)), rng.uniform(0, 2 * np.pi, 4))
+
+    def cover(self, n: np.ndarray, e: np.ndarray) -> np.ndarray:
+        """0 (open ground) .. 1 (dense forest)."""
+        d = sum(np.sin(n * self.k[i, 0] + e * self.k[i, 1] + self.phase[i]) for i in range(4)) / 2.0
+        return smoothstep(-0.3, 0.5, d)
+
+
 def _mapped(n: int, half: float, linear: float) -> np.ndarray:
     """n+1 samples on [0, half], dense near 0: half * (c u + (1 - c) u^3)."""
     u = np.linspace(0.0, 1.0, n + 1)
@@ -108,7 +125,7 @@ def _terrain_grid(cfg: SceneConfig, terrain: Terrain) -> tuple[np.ndarray, np.nd
 
 
 def _terrain_mesh(cfg: SceneConfig, terrain: Terrain, light: Lighting, rng: np.random.Generator,
-                  along: np.ndarray, across: np.ndarray) -> MeshArrays:
+                  along: np.ndarray, across: np.ndarray, forest: ForestField) -> MeshArrays:
     road = terrain.params.road
     S, A = np.meshgrid(along, across, indexing="ij")
     N, E = road.point(S, A)
@@ -127,7 +144,13 @@ def _terrain_mesh(cfg: SceneConfig, terrain: Terrain, light: Lighting, rng: np.r
     patch = sum(np.sin(N * k[i, 0] + E * k[i, 1] + ph[i]) for i in range(3)) / 3.0
     fine = np.sin(N * 0.37 + E * 0.21) * np.sin(N * 0.13 - E * 0.41)
     t = smoothstep(-0.4, 0.6, patch + 0.15 * fine)[..., None]
-    albedo = grass * (1 - t) + dry * t
+    albedo = (grass * (1 - t) + dry * t) * rng.uniform(0.9, 1.1, t.shape)  # mottled, not flat
+    # Forest: darker ground under the drawn trees, and beyond them (where single trees would be
+    # sub-pixel) the canopy itself as a tint: distant forest for no triangles.
+    r = np.hypot(N, E)
+    canopy = forest.cover(N, E) * (0.35 + 0.65 * smoothstep(cfg.forest_radius_m * 0.8, cfg.forest_radius_m, r))
+    canopy = (canopy * (up < 260.0))[..., None]
+    albedo = albedo * (1 - canopy) + np.array([0.10, 0.22, 0.09]) * rng.uniform(0.85, 1.15, t.shape) * canopy
     slope = np.sqrt(np.maximum(0.0, 1.0 / normals[..., 2] ** 2 - 1.0))
     rock = smoothstep(0.45, 0.8, slope)[..., None]
     albedo = albedo * (1 - rock) + np.array([0.40, 0.38, 0.36]) * rock
@@ -210,18 +233,16 @@ def _tree_templates(near: bool) -> list[tuple[Soup, np.ndarray]]:
     return [(t, np.all(t.albedo == 1.0, axis=1)) for t in (conifer, broadleaf)]
 
 
-def _forest(cfg: SceneConfig, terrain: Terrain, light: Lighting, rng: np.random.Generator) -> tuple[MeshArrays, Trees]:
+def _forest(cfg: SceneConfig, terrain: Terrain, light: Lighting, rng: np.random.Generator,
+            field_: ForestField) -> tuple[MeshArrays, Trees]:
     road = terrain.params.road
     m = cfg.n_trees * 4
     r = cfg.forest_radius_m * np.sqrt(rng.uniform(0.0, 1.0, m))
     a = rng.uniform(0.0, 2 * np.pi, m)
     n, e = r * np.cos(a), r * np.sin(a)
-    k = rng.uniform(0.006, 0.02, (4, 2)) * rng.choice([-1, 1], (4, 2))
-    ph = rng.uniform(0, 2 * np.pi, 4)
-    density = sum(np.sin(n * k[i, 0] + e * k[i, 1] + ph[i]) for i in range(4)) / 2.0
     _, across = road.along_across(n, e)
     keep = (
-        (rng.uniform(0, 1, m) < smoothstep(-0.3, 0.5, density))
+        (rng.uniform(0, 1, m) < field_.cover(n, e))
         & (np.abs(across) > road.half_width_m + 8.0)
         & (np.maximum(np.abs(n), np.abs(e)) > cfg.clearing_half_m)
     )
@@ -317,18 +338,31 @@ def _cars(cfg: SceneConfig, terrain: Terrain, rng: np.random.Generator) -> list[
     return cars
 
 
+def _scene_rng(config: SceneConfig) -> np.random.Generator:
+    return np.random.default_rng([int(config.seed), 0x5CE9E])
+
+
+def scene_terrain(config: SceneConfig) -> Terrain:
+    """Just the ground of a scene (no meshes): ``scene_terrain(cfg).height_down(n, e)`` for physics.
+
+    The terrain is the first thing drawn from the scene's random stream, so this matches
+    ``build_scene(cfg).terrain`` exactly at a fraction of the cost."""
+    return Terrain(sample_terrain(_scene_rng(config), extent_m=config.extent_m, flat_half_m=config.flat_half_m))
+
+
 def build_scene(config: SceneConfig) -> Scene:
     """Draw every random choice of a scene from its seed, then build its static meshes."""
-    rng = np.random.default_rng([int(config.seed), 0x5CE9E])
+    rng = _scene_rng(config)
     params = sample_terrain(rng, extent_m=config.extent_m, flat_half_m=config.flat_half_m)
     terrain = Terrain(params)
     light = sample_lighting(rng)
     palette = PALETTES[int(rng.integers(len(PALETTES)))]
+    forest = ForestField.sample(rng)
     along, across = _terrain_grid(config, terrain)
     station_up = terrain.road_height_up(along)
-    meshes: dict[str, MeshArrays] = {"terrain": _terrain_mesh(config, terrain, light, rng, along, across)}
+    meshes: dict[str, MeshArrays] = {"terrain": _terrain_mesh(config, terrain, light, rng, along, across, forest)}
     meshes["road"] = _road_mesh(terrain, light, rng, along, station_up)
-    meshes["forest"], trees = _forest(config, terrain, light, rng)
+    meshes["forest"], trees = _forest(config, terrain, light, rng, forest)
     meshes["sky"] = sky_dome(light)
     cars = _cars(config, terrain, rng)
     return Scene(config, terrain, light, trees, cars, palette, along, station_up, meshes)

@@ -50,6 +50,15 @@ class IntruderProjector:
         self.points_body = np.asarray(points_body, dtype=float)
         self.edges = np.asarray(edges, dtype=np.int64)
 
+    @classmethod
+    def iris(cls) -> "IntruderProjector":
+        """The projector for the rendered Iris-like quad (every palette shares its geometry)."""
+        from flightsim.render.intruder import hull_points, mesh_edges, quad_soup
+
+        soup = quad_soup()
+        points = hull_points(soup)
+        return cls(points, mesh_edges(soup, points))
+
     def silhouette_points(self, camera: CameraConfig, cam: CameraPose, intruder: Pose) -> np.ndarray:
         """(N, 2) pixel points whose bounds are the projected mesh's bounds (empty when all behind)."""
         pos, euler = check_finite_pose(intruder.position_ned, intruder.euler, "intruder")

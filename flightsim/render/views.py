@@ -81,13 +81,24 @@ def sample_hidden_intruder(rng: np.random.Generator, camera: CameraConfig, chase
 
 
 def typical_chase(scene: Scene) -> tuple[Pose, Pose, float]:
-    """A typical chase moment: chaser 12 m up near home, intruder ~6 m ahead, a little right and above."""
+    """A typical chase moment: chaser 12 m up near home looking obliquely towards the road (and a
+    car on it), the intruder ~5 m ahead, a little right and above the optical axis."""
     road = scene.terrain.params.road
-    # Face along the road so it (and its traffic) is in the picture.
-    yaw = math.atan2(road.direction_ne[1], road.direction_ne[0]) + 0.35
-    chaser = Pose((0.0, 0.0, -12.0), (0.0, math.radians(-4.0), yaw))
+    yaw = math.atan2(road.origin_ne[1], road.origin_ne[0]) + 0.6
+    chaser = Pose((0.0, 0.0, -12.0), (0.0, math.radians(-8.0), yaw))
     fwd = np.array([math.cos(yaw), math.sin(yaw), 0.0])
     right = np.array([-math.sin(yaw), math.cos(yaw), 0.0])
-    pos = np.array(chaser.position_ned) + 6.0 * fwd + 0.9 * right + np.array([0.0, 0.0, -0.4])
+    pos = np.array(chaser.position_ned) + 5.0 * fwd + 0.8 * right + np.array([0.0, 0.0, -0.2])
     intruder = Pose(tuple(map(float, pos)), (math.radians(8.0), math.radians(-6.0), yaw + 0.6))
-    return chaser, intruder, 12.0
+    time_s = 12.0
+    if scene.cars:
+        # Where the view ray from home meets the road; time the first car to be there.
+        ux, uy = road.direction_ne
+        on, oe = road.origin_ne
+        det = fwd[0] * uy - fwd[1] * ux
+        if abs(det) > 1e-6:
+            s_hit = (on * fwd[1] - oe * fwd[0]) / det
+            car = scene.cars[0]
+            length = scene.config.road_length_m
+            time_s = float(((s_hit - car.s0) / car.speed) % (length / abs(car.speed)))
+    return chaser, intruder, time_s
