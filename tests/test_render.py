@@ -132,3 +132,21 @@ def test_snapshot_command_writes_the_view_with_its_box(tmp_path) -> None:
     assert image.shape == (120, 160, 3)
     red = (image[..., 2] > 200) & (image[..., 1] < 90) & (image[..., 0] < 90)
     assert red.sum() > 20  # the drawn box
+
+
+def test_occlusion_behind_a_tree_is_measured() -> None:
+    # A narrow lens, so a quad 18 m away covers plenty of pixels.
+    zoom = renderer_module.ChaseRenderer(SceneConfig(seed=7, n_trees=300), CameraConfig(width=160, height=120, hfov_deg=30.0))
+    trees = zoom.scene.trees
+    k = int(np.argmin(np.hypot(*trees.ne.T)))  # the nearest tree to home
+    n, e = trees.ne[k]
+    crown_down = float(trees.base_down[k] - 0.6 * trees.height[k])  # inside either kind of crown
+    away = np.array([n, e]) / np.hypot(n, e)
+    chaser_ne = np.array([n, e]) - 14.0 * away  # outside any crown (radius < 8 m)
+    yaw = math.atan2(away[1], away[0])
+    chaser = Pose((float(chaser_ne[0]), float(chaser_ne[1]), crown_down - 0.5), (0.0, 0.0, yaw))
+    hidden = Pose((float(n + 4.0 * away[0]), float(e + 4.0 * away[1]), crown_down))
+    assert zoom.truth(chaser, hidden).in_view and zoom.segmentation(chaser, hidden).sum() > 12
+    assert zoom.occluded_fraction(chaser, hidden, 0.0) > 0.9
+    in_front = Pose((float(n - 9.0 * away[0]), float(e - 9.0 * away[1]), crown_down))
+    assert zoom.occluded_fraction(chaser, in_front, 0.0) == 0.0

@@ -23,7 +23,7 @@ class ViewConfig:
     # Mixture over distance: (weight, low, high), log-uniform inside each; the middle one is the
     # 2-15 m range a chase spends most of its time in.
     distance_mix: tuple[tuple[float, float, float], ...] = ((0.15, 1.0, 2.0), (0.6, 2.0, 15.0), (0.25, 15.0, 45.0))
-    edge_margin: float = 0.1  # intruder centres up to this fraction outside the frame: partial views
+    edge_margin: float = 0.05  # intruder centres up to this fraction outside the frame: partial views
     partial_fraction: float = 0.2  # share of in-view samples drawn with that margin
     home_radius_m: float = 300.0  # chaser positions, half of them within 80 m of home
 
