@@ -11,7 +11,7 @@ import logging
 import math
 from dataclasses import dataclass
 
-from flightsim.render import gl  # noqa: F401  (selects EGL before pyrender/OpenGL load)
+from flightsim.render import gl  # selects EGL before pyrender/OpenGL load
 
 import numpy as np  # noqa: E402
 import pyrender  # noqa: E402
@@ -27,8 +27,7 @@ from flightsim.state import Pose  # noqa: E402
 
 log = logging.getLogger(__name__)
 
-# Baked intruder lighting: a light from above and ahead in the body frame, so the quad reads the
-# same whatever its attitude (re-baking per frame would mean re-uploading its vertex buffer).
+# The segmentation-only copy of the quad needs some colours; any fixed light will do.
 _QUAD_LIGHT_BODY = np.array([0.35, 0.25, -0.90]) / np.linalg.norm([0.35, 0.25, -0.90])
 
 
@@ -112,7 +111,10 @@ class ChaseRenderer:
         pr = pyrender.Scene(bg_color=[*light.sky_horizon_rgb, 1.0], ambient_light=[0.0, 0.0, 0.0])
         # Draw calls cost Python and llvmpipe set-up: everything static is one mesh, the sky a
         # second (it follows the camera), everything that moves a third.
-        pr.add(_mesh(_merge([self.scene.meshes[k] for k in ("terrain", "road", "forest")])), name="static")
+        static = _merge([self.scene.meshes[k] for k in ("terrain", "road", "forest")])
+        pr.add(_mesh(static), name="static")
+        log.debug("scene %d: %d static triangles, %d trees, %d cars", cfg.seed, len(static[2]),
+                  len(self.scene.trees.height), len(self.scene.cars))
         self._sky = pr.add(_mesh(self.scene.meshes["sky"]), name="sky")
         self._movers = _Movers(self.scene, quad_soup(self.scene.palette))
         pr.add(self._movers.dynamic.mesh, name="movers")

@@ -107,8 +107,12 @@ class Terrain:
         cheb = np.maximum(np.abs(n), np.abs(e))
         return h * smoothstep(p.flat_half_m, p.flat_half_m + p.blend_m, cheb)
 
-    def height_up(self, n: np.ndarray | float, e: np.ndarray | float) -> np.ndarray:
-        n = np.asarray(n, dtype=float)
+    def height_up(self, n: np.ndarray | float, e: np.ndarray | float) -> np.ndarray | float:
+        """Ground height above home (m, up): the ``ground_height(north, east)`` hook physics takes."""
+        h = self._height_up(np.asarray(n, dtype=float), np.asarray(e, dtype=float))
+        return float(h) if np.ndim(h) == 0 else h
+
+    def _height_up(self, n: np.ndarray, e: np.ndarray) -> np.ndarray:
         e = np.asarray(e, dtype=float)
         road = self.params.road
         along, across = road.along_across(n, e)
@@ -119,7 +123,7 @@ class Terrain:
 
     def height_down(self, n: np.ndarray | float, e: np.ndarray | float) -> np.ndarray | float:
         """Ground level as NED down (metres): 0 at home, negative on hills."""
-        h = -self.height_up(n, e)
+        h = -self._height_up(np.asarray(n, dtype=float), np.asarray(e, dtype=float))
         return float(h) if np.ndim(h) == 0 else h
 
     def road_height_up(self, s: np.ndarray) -> np.ndarray:
@@ -132,7 +136,8 @@ class Terrain:
 
     def normals_ned(self, n: np.ndarray, e: np.ndarray, eps: float = 1.0) -> np.ndarray:
         """Unit surface normals pointing up (NED, so negative z)."""
-        dhdn = (self.height_up(n + eps, e) - self.height_up(n - eps, e)) / (2 * eps)
-        dhde = (self.height_up(n, e + eps) - self.height_up(n, e - eps)) / (2 * eps)
+        n, e = np.asarray(n, dtype=float), np.asarray(e, dtype=float)
+        dhdn = (self._height_up(n + eps, e) - self._height_up(n - eps, e)) / (2 * eps)
+        dhde = (self._height_up(n, e + eps) - self._height_up(n, e - eps)) / (2 * eps)
         nrm = np.stack([-dhdn, -dhde, -np.ones_like(dhdn)], axis=-1)  # up-normal of down = -h(n, e)
         return nrm / np.linalg.norm(nrm, axis=-1, keepdims=True)
