@@ -392,7 +392,15 @@ class MavlinkVehicle:
             [self.intruder.sysid] if self.intruder is not None else [])
         fast = (MSG_ATTITUDE, MSG_LOCAL_POSITION_NED, MSG_GLOBAL_POSITION_INT, MSG_HEARTBEAT)
         slow = (MSG_SYS_STATUS, MSG_EXTENDED_SYS_STATE)
-        for sysid in targets:
+        done: set[int] = set()
+        while True:
+            if sysids is None and self.intruder is not None and self.intruder.sysid not in targets:
+                targets.append(self.intruder.sysid)  # its heartbeat arrived while we were asking
+            todo = [t for t in targets if t not in done]
+            if not todo:
+                break
+            sysid = todo[0]
+            done.add(sysid)
             fallback = False
             for msg_id, rate in [(m, hz) for m in fast] + [(m, 1.0) for m in slow]:
                 try:

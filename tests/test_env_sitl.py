@@ -1,0 +1,120 @@
+"""ChaseEnv and MavlinkVehicle against the real SITL (`chase sitl --lockstep`) over real UDP."""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from sitl_helpers import sitl, sitl_available
+
+from agent.env import ChaseEnv, EnvConfig
+from agent.reward import RewardConfig
+from agent.vehicle import MavlinkVehicle, VehicleTimeout
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def lockstep_env(tmp_path_factory):
+    sitl_available()
+    tmp = tmp_path_factory.mktemp("sitl")
+    proc = sitl(tmp)
+    env = ChaseEnv(EnvConfig(url=proc.url, reward=RewardConfig(max_steps=80)))
+    proc.start()
+    try:
+        env.connect()
+    except Exception:
+        proc.check_alive()
+        raise
+    env.sitl = proc
+    yield env
+    env.close()
+    proc.stop()
+
+
+def _rollout(env: ChaseEnv, seed: int, n: int = 30):
+    obs, info = env.reset(options={"sim_seed": seed})
+    out = [obs]
+    rewards, dist = [], []
+    for i in range(n):
+        obs, r, term, trunc, info = env.step(np.array([0.1, 0.0, 0.0, 0.2 * np.sin(i / 4)], np.float32))
+        out.append(obs)
+        rewards.append(r)
+        dist.append(info["distance_m"])
+        if term or trunc:
+            break
+    return np.array(out), rewards, dist
+
+
+def test_reset_gives_a_flying_chaser_and_ground_truth(lockstep_env) -> None:
+    obs, info = lockstep_env.reset(seed=3)
+    assert lockstep_env.observation_space.contains(obs)
+    assert lockstep_env.vehicle.mode == 4 and lockstep_env.vehicle.armed
+    assert info["distance_m"] is not None and 1.0 < info["distance_m"] < 30.0
+    assert info["sim_time_s"] == pytest.approx(0.1, abs=0.05)
+
+
+def test_deterministic_for_a_seed(lockstep_env) -> None:
+    a, ra, da = _rollout(lockstep_env, 21)
+    b, rb, db = _rollout(lockstep_env, 22)
+    c, rc, dc = _rollout(lockstep_env, 21)
+    assert np.array_equal(a, c) and ra == rc and da == dc
+    assert not (len(a) == len(b) and np.array_equal(a, b))
+
+
+def test_passes_the_gymnasium_env_checker(lockstep_env) -> None:
+    check_env(lockstep_env, skip_render_check=True)
+
+
+def test_a_frozen_simulator_is_a_timeout_not_a_hang(lockstep_env) -> None:
+    env = lockstep_env
+    env.reset(seed=1)
+    env.vehicle.config.advance_timeout_s = 1.0
+    os.kill(env.sitl.proc.pid, signal.SIGSTOP)
+    try:
+        t0 = time.monotonic()
+        with pytest.raises(VehicleTimeout, match="did not finish a 100 ms lockstep span"):
+            env.step(np.zeros(4, np.float32))
+        assert time.monotonic() - t0 < 3
+    finally:
+        os.kill(env.sitl.proc.pid, signal.SIGCONT)
+        env.vehicle.config.advance_timeout_s = 10.0
+    time.sleep(0.2)
+    env.vehicle.pump(0.2)  # the late ack of the timed-out span
+    env.reset(seed=1)  # and the environment is usable again
+
+
+def test_guided_workflow_from_the_ground_in_lockstep(tmp_path) -> None:
+    """Boot on the ground: GUIDED, arm (retrying through pre-arm), takeoff, body-frame velocity, land."""
+    sitl_available()
+    proc = sitl(tmp_path, camera="off")
+    v = MavlinkVehicle(proc.url, lockstep=True, sysid=1, arm_timeout_s=120, takeoff_timeout_s=60)
+    proc.start()
+    try:
+        v.wait_heartbeat()
+        v.reset(7, airborne=False)
+        v.request_streams(10)
+        v.advance(200)
+        assert not v.armed and v.telemetry.altitude_m == pytest.approx(0.0, abs=0.3)
+        v.set_mode(4)
+        v.arm()
+        v.takeoff(5.0)
+        assert v.telemetry.altitude_m > 4.7
+        yaw0 = v.telemetry.yaw
+        for _ in range(30):  # 3 s forward 2 m/s, turning right 20 deg/s
+            v.send_velocity_body(2.0, 0.0, 0.0, np.radians(20))
+            v.advance(100)
+        speed = float(np.linalg.norm(v.telemetry.velocity_ned[:2]))
+        assert speed > 1.0 and v.flight_problem() is None
+        turned = (v.telemetry.yaw - yaw0 + np.pi) % (2 * np.pi) - np.pi
+        assert turned > np.radians(20)
+        v.set_mode(5)  # someone switches to LOITER: the agent must notice
+        assert "mode changed to LOITER" in v.flight_problem()
+    finally:
+        v.close()
+        proc.stop()

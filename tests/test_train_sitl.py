@@ -1,0 +1,33 @@
+"""`chase train` and `chase eval` starting and stopping a real SITL in lockstep, over real UDP."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from sitl_helpers import free_instance, sitl_available
+
+from agent.ddpg import DDPG
+from agent.logging_utils import TRAIN_COLUMNS, read_csv
+from chase.cli import main
+
+pytestmark = pytest.mark.slow
+
+
+def test_two_episode_training_run_writes_logs_and_a_checkpoint_that_loads(tmp_path) -> None:
+    sitl_available()
+    out = tmp_path / "run"
+    rc = main(["train", "-I", str(free_instance()), "--out", str(out), "--episodes", "2", "--max-steps", "60",
+               "--learning-starts", "32", "--batch-size", "32", "--checkpoint-every", "1", "--no-progress"])
+    assert rc == 0, (out / "sitl.log").read_text()[-2000:]
+    cols = read_csv(out / "train.csv")
+    assert tuple(cols) == TRAIN_COLUMNS and cols["episode"] == [1.0, 2.0]
+    agent = DDPG.load(out / "checkpoint.pt", replay=True)
+    assert agent.episodes == 2 and len(agent.replay) == sum(cols["steps"]) and agent.updates > 0
+    assert list((out / "tb").glob("events.out.tfevents.*"))
+    js = tmp_path / "eval.json"
+    assert main(["eval", "-I", str(free_instance()), "--policy", str(out / "final.pt"), "--episodes", "2",
+                 "--max-steps", "40", "--json", str(js), "--no-progress"]) == 0
+    summary = json.loads(js.read_text())
+    assert summary["episodes"] == 2 and summary["mean_distance_m"] is not None
