@@ -58,6 +58,7 @@ M = mavlink
 DEFAULT_SYSIDS = {"chaser": 1, "intruder": 2}
 DEFAULT_AIRBORNE_DOWN = -10.0  # reset(airborne) without a mission: 10 m above the start point
 IDLE_HEARTBEAT_WALL_S = 1.0
+SETTLED_MARGIN_S = 2.0  # an airborne start pretends the autopilot booted SIM_EKF_SETTLE + this ago
 LOCKSTEP_POLL_S = 0.01  # read sockets every 10 ms of simulated time inside a span
 # The camera component (compid 100) lives here; it offers install(sitl, mode, args) and optionally
 # add_arguments(parser) for its own options.
@@ -110,10 +111,11 @@ def _forget_listeners(store: ParameterStore, owner: Any) -> None:
         listeners[:] = [l for l in listeners if getattr(l, "__self__", None) is not owner]
 
 
-def _default_autopilot_factory(vehicle: Any, params: ParameterStore, home: GeoPoint, name: str) -> Any:
+def _default_autopilot_factory(vehicle: Any, params: ParameterStore, home: GeoPoint, name: str,
+                               boot_time_s: float = 0.0) -> Any:
     from autopilot_bridge.autopilot import Autopilot
 
-    return Autopilot(vehicle, params, home, name)
+    return Autopilot(vehicle, params, home, name, boot_time_s=boot_time_s)
 
 
 class Sitl:
@@ -192,13 +194,21 @@ class Sitl:
             self.sysids = dict(DEFAULT_SYSIDS)
         return stores
 
-    def _boot_autopilots(self) -> None:
-        """Fresh autopilots (a reboot: every internal state new, so a seed replays bit for bit)."""
+    def _boot_autopilots(self, *, settled: bool = False) -> None:
+        """Fresh autopilots (every internal state new, so a seed replays bit for bit).
+
+        ``settled``: for an airborne episode start the autopilots booted long enough ago that the
+        estimator has converged (a vehicle put in the air has a position estimate).
+        """
         for name in VEHICLE_NAMES:
             old = self.autopilots.get(name)
             if old is not None:
                 _forget_listeners(self.params[name], old)
-            self.autopilots[name] = self._factory(self.world.vehicles[name], self.params[name], self.config.home, name)
+            boot = 0.0
+            if settled:
+                boot = -(float(self.params[name]["SIM_EKF_SETTLE"]) + SETTLED_MARGIN_S)
+            self.autopilots[name] = self._factory(self.world.vehicles[name], self.params[name], self.config.home,
+                                                  name, boot_time_s=boot)
 
     def add_step_hook(self, hook: StepHook) -> None:
         self._hooks.append(hook)
@@ -262,17 +272,19 @@ class Sitl:
             except (TypeError, ValueError, AttributeError) as exc:
                 log.warning("mission wind not applied: %s", exc)
             poses = self.player.start_poses()
-        self.world.reset(seed)
+        # A new World rather than World.reset(): JSBSim's ground settling depends on the previous
+        # state at the 1e-9 level, and a replay must be bit-identical. ~6 ms per episode.
+        self.world = World(dataclasses.replace(self.world.config, seed=int(seed)))
         self._lockstep_ms = 0
-        self._boot_autopilots()
+        self._boot_autopilots(settled=airborne)
         for i, name in enumerate(VEHICLE_NAMES):
             if poses is not None:
                 pos = tuple(float(v) for v in poses[i].position_ned)
                 yaw = float(poses[i].euler[2])
-            else:
-                st = self.world.vehicles[name].state
-                pos = (float(st.position_ned[0]), float(st.position_ned[1]), 0.0)
-                yaw = float(st.yaw)
+            else:  # the configured start (not read back from the physics: exact inputs replay exactly)
+                north, east, yaw = (self.world.config.chaser_start if name == "chaser"
+                                    else self.world.config.intruder_start)
+                pos = (float(north), float(east), 0.0)
             if airborne and pos[2] > DEFAULT_AIRBORNE_DOWN / 2:
                 pos = (pos[0], pos[1], DEFAULT_AIRBORNE_DOWN)
             self._place(name, pos, yaw, airborne=airborne)
