@@ -88,6 +88,7 @@ class CameraComponent(Component):
         self.rejected_handshakes = 0
         self._rng = np.random.default_rng(config.scene_seed)
         self._renderer = None  # built on the first frame request: EGL set-up costs ~0.5 s
+        self.last_frame = None  # the last RenderedFrame sent (for tests and the replay's video)
         self._scene_seed = config.scene_seed
         quad = quad_soup()
         points = hull_points(quad)
@@ -245,6 +246,7 @@ class CameraComponent(Component):
             self._renderer = ChaseRenderer(SceneConfig(seed=self._scene_seed), self.config.camera)
         chaser, intruder = self._poses()
         frame = self._renderer.render(chaser, intruder, now_s)
+        self.last_frame = frame
         bgr = cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR)
         c = self.config.camera
         encoded: dict[int, bytes] = {}
@@ -286,3 +288,64 @@ def _quaternion(euler: tuple[float, float, float]) -> list[float]:
     cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
     return [cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
             cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy]
+
+
+# --- the `chase sitl` plugin ---------------------------------------------------------------------
+_DEFAULT_TRACKER = TrackerModel()
+
+
+def add_arguments(p) -> None:  # noqa: ANN001 - argparse parser
+    """Camera options of ``chase sitl`` (``--camera`` itself is the SITL's)."""
+    g = p.add_argument_group("camera (compid 100)")
+    g.add_argument("--camera-width", type=int, default=320, help="image width, px (default 320)")
+    g.add_argument("--camera-height", type=int, default=240, help="image height, px (default 240)")
+    g.add_argument("--camera-hfov", type=float, default=90.0, help="horizontal field of view, deg (default 90)")
+    g.add_argument("--camera-fps", type=float, default=15.0, help="frames per simulated second (default 15)")
+    g.add_argument("--camera-quality", type=int, default=80, help="default JPEG quality 1-100 (default 80)")
+    g.add_argument("--camera-pitch", type=float, default=0.0, help="mount pitch, deg, positive up (default 0)")
+    g.add_argument("--scene-seed", type=int, default=0, help="seed of the rendered world (default 0)")
+    g.add_argument("--vary-scene", action="store_true", help="rebuild the scene from every episode's reset seed")
+    g.add_argument("--tracker-miss", type=float, default=_DEFAULT_TRACKER.miss_probability,
+                   help="on-board tracker: miss probability per frame (default %(default)s)")
+    g.add_argument("--tracker-false-alarm", type=float, default=_DEFAULT_TRACKER.false_alarm_probability,
+                   help="on-board tracker: false-alarm probability per frame (default %(default)s)")
+
+
+def config_from_args(mode: str, args) -> CameraComponentConfig:  # noqa: ANN001 - argparse namespace
+    get = (lambda name, default: getattr(args, name, default)) if args is not None else (lambda _n, d: d)
+    camera = CameraConfig(width=get("camera_width", 320), height=get("camera_height", 240),
+                          hfov_deg=get("camera_hfov", 90.0), fps=get("camera_fps", 15.0),
+                          jpeg_quality=get("camera_quality", 80), mount_pitch_deg=get("camera_pitch", 0.0))
+    tracker = TrackerModel(miss_probability=get("tracker_miss", _DEFAULT_TRACKER.miss_probability),
+                           false_alarm_probability=get("tracker_false_alarm", _DEFAULT_TRACKER.false_alarm_probability))
+    return CameraComponentConfig(mode=mode, camera=camera, scene_seed=get("scene_seed", 0),
+                                 vary_scene_on_reset=get("vary_scene", False), tracker=tracker)
+
+
+class _CameraResetHook:
+    """Step hook: reseeds the camera's tracker (and scene, if asked) with each episode's seed."""
+
+    def __init__(self, camera: CameraComponent) -> None:
+        self.camera = camera
+
+    def before_step(self, sitl, t: float) -> None:  # noqa: ANN001
+        return None
+
+    def on_reset(self, sitl, seed: int) -> None:  # noqa: ANN001
+        self.camera.reseed(seed)
+
+
+def install(sitl, mode: str, args=None) -> CameraComponent:  # noqa: ANN001 - autopilot_bridge.sitl.Sitl
+    """Add the camera to a running SITL: poses are read from the world at every frame."""
+    config = config_from_args(mode, args)
+
+    def poses() -> tuple[Pose, Pose]:
+        v = sitl.world.vehicles  # the world is rebuilt on reset: look it up every time
+        return Pose.of(v["chaser"].state), Pose.of(v["intruder"].state)
+
+    camera = CameraComponent(config, poses, sysid=sitl.sysids["chaser"])
+    sitl.endpoint.add(camera)
+    sitl.add_step_hook(_CameraResetHook(camera))
+    sitl.camera = camera
+    log.info("camera: %s mode, %dx%d at %.0f fps", mode, config.camera.width, config.camera.height, config.camera.fps)
+    return camera
