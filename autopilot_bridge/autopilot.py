@@ -62,7 +62,7 @@ from flightsim.state import VehicleState
 
 __all__ = ["Autopilot", "CommandOutcome", "PositionTarget", "YawRequest"]
 
-OUTER_HZ = 100.0
+OUTER_HZ = 50.0
 HOUSEKEEPING_HZ = 10.0
 BOOT_TIME_S = 1.5  # system_status BOOT until "initialised" (SITL takes a moment too)
 THROTTLE_CUTOFF_HZ = 2.0  # POSCONTROL_THROTTLE_CUTOFF_FREQ_HZ: motors' throttle filter
@@ -133,6 +133,7 @@ class Autopilot:
         self.flightmode: Mode = self.modes[ModeNumber.STABILIZE]
         self._texts: list[tuple[int, str]] = []
         self._params_dirty = False
+        self._cache_params()
         params.on_change(self._on_param_change)
         self._tick = 0
         self._house_tick = 0
@@ -232,8 +233,7 @@ class Autopilot:
 
     def _update_throttle_mix(self, dt: float) -> None:
         """Copter::update_throttle_mix: favour attitude in flight, throttle when landing/landed."""
-        p = self.params
-        lo, hi = p["ATC_THR_MIX_MIN"], p["ATC_THR_MIX_MAX"]
+        lo, hi = self.mix_min, self.mix_max
         if not self.armed or self.land_complete:
             desired = lo
         elif self.flightmode.has_manual_throttle:
@@ -258,8 +258,11 @@ class Autopilot:
     def _update_land_detector(self, dt: float) -> None:
         ld = self.land_detector
         mot = self.motors
-        mix_min = self._throttle_mix < 1.25 * self.params["ATC_THR_MIX_MIN"]
+        mix_min = self._throttle_mix < 1.25 * self.mix_min
         at_lower = (mot.limit.throttle_lower and mix_min) or mot.state == SpoolState.GROUND_IDLE
+        if self.armed and not ld.land_complete and not at_lower:
+            ld.not_landed()  # the common in-flight case, without the full check
+            return
         was = ld.land_complete
         ld.update(dt, armed=self.armed, taking_off=self.flightmode.is_taking_off(),
                   motors_unlimited=mot.state == SpoolState.THROTTLE_UNLIMITED,
@@ -271,7 +274,7 @@ class Autopilot:
             self.log.debug("land_complete -> %s", ld.land_complete)
 
     def _learn_hover(self, dt: float) -> None:
-        if (self.params["MOT_HOVER_LEARN"] == 0 or not self.armed or self.land_complete
+        if (self.hover_learn == 0 or not self.armed or self.land_complete
                 or self.motors.state != SpoolState.THROTTLE_UNLIMITED):
             return
         n = self.nav
@@ -279,7 +282,7 @@ class Autopilot:
             self.pos.learn_hover(self.motors.throttle_out, n.climb, dt)
 
     def _auto_disarm_check(self, now_s: float) -> None:
-        delay = self.params["DISARM_DELAY"]
+        delay = self.disarm_delay
         if not self.armed or delay <= 0:
             self._auto_disarm_begin = now_s
             return
@@ -321,8 +324,18 @@ class Autopilot:
     def _on_param_change(self, name: str, value: float) -> None:
         self._params_dirty = True
 
+    def _cache_params(self) -> None:
+        """Per-tick parameters as attributes (a dict lookup each tick is measurable here)."""
+        p = self.params
+        self.mix_min = float(p["ATC_THR_MIX_MIN"])
+        self.mix_max = float(p["ATC_THR_MIX_MAX"])
+        self.disarm_delay = float(p["DISARM_DELAY"])
+        self.hover_learn = int(p["MOT_HOVER_LEARN"])
+        self.guid_timeout = max(float(p["GUID_TIMEOUT"]), 0.1)
+
     def _apply_params(self) -> None:
         self._params_dirty = False
+        self._cache_params()
         p = self.params
         self.motors.cfg = motor_config(p)
         self.att.cfg = attitude_config(p)

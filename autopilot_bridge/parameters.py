@@ -74,8 +74,14 @@ DEFAULT_PARAMS: tuple[ParamDef, ...] = (
     _p("PSC_VELXY_P", 2.0, REAL32, 0.1, 6.0),
     _p("PSC_VELXY_I", 1.0, REAL32, 0.02, 1.0),
     _p("PSC_VELXY_D", 0.5, REAL32, 0.0, 1.0),
+    # Velocity feed-forward (AC_PID_2D FF; ArduCopter default 0): set to the flightsim Iris' linear
+    # drag per unit mass, so a steady velocity needs no integrator wind-up to hold
+    _p("PSC_VELXY_FF", 0.3, REAL32, 0.0, 6.0),
     _p("PSC_POSZ_P", 1.0, REAL32, 1.0, 3.0),
     _p("PSC_VELZ_P", 5.0, REAL32, 1.0, 8.0),
+    # Vertical velocity feed-forward (AC_PID_Basic FF): ArduCopter default; a drag feed-forward here
+    # only moved the takeoff overshoot up
+    _p("PSC_VELZ_FF", 0.0, REAL32, 0.0, 1.0),
     _p("PSC_ACCZ_P", 0.5, REAL32, 0.2, 1.5),
     _p("PSC_ACCZ_I", 1.0, REAL32, 0.0, 3.0),
     _p("ANGLE_MAX", 3000, INT16, 1000, 8000, "cdeg", "Maximum lean angle in all flight modes"),

@@ -84,13 +84,24 @@ class AttitudeControl:
     """Holds the attitude target; each ``update`` returns body-rate targets (p, q, r) in rad/s."""
 
     def __init__(self, config: AttitudeConfig) -> None:
-        self.cfg = config
+        self.cfg = config  # property: also caches the derived limits
         self.roll_t = self.pitch_t = self.yaw_t = 0.0
         self.rate_r = self.rate_p = self.rate_y = 0.0  # Euler-rate targets (feed-forward)
         self.body_rate_target = (0.0, 0.0, 0.0)
         self.throttle_in = 0.0
         self.throttle_out = 0.0  # with angle boost
         self.angle_error = 0.0  # tilt error between target and measured attitude, rad
+
+    @property
+    def cfg(self) -> AttitudeConfig:
+        return self._cfg
+
+    @cfg.setter
+    def cfg(self, config: AttitudeConfig) -> None:
+        self._cfg = config
+        self._acc_r = _rp_accel(config.accel_roll_max)
+        self._acc_p = _rp_accel(config.accel_pitch_max)
+        self._acc_y = max(ACCEL_Y_CONTROLLER_MIN, min(ACCEL_Y_CONTROLLER_MAX, config.accel_yaw_max * 0.5))
 
     def reset(self, roll: float, pitch: float, yaw: float) -> None:
         """Target := measured attitude, rates zero (reset_yaw_target_and_rate + relax)."""
@@ -144,9 +155,17 @@ class AttitudeControl:
     # --- controller -----------------------------------------------------------------------------
     def update(self, qw: float, qx: float, qy: float, qz: float, dt: float) -> tuple[float, float, float]:
         """Run the angle loop against the measured quaternion (body->NED); advance the target."""
-        c = self.cfg
+        c = self._cfg
         r_t, p_t = self.roll_t, self.pitch_t
-        tw, tx, ty, tz = euler_to_quat(r_t, p_t, self.yaw_t)
+        # target quaternion (euler_to_quat inlined; the half-angle trig is reused below)
+        cos, sin = math.cos, math.sin
+        cr, sr = cos(r_t * 0.5), sin(r_t * 0.5)
+        cp, sp = cos(p_t * 0.5), sin(p_t * 0.5)
+        cy, sy = cos(self.yaw_t * 0.5), sin(self.yaw_t * 0.5)
+        tw = cr * cp * cy + sr * sp * sy
+        tx = sr * cp * cy - cr * sp * sy
+        ty = cr * sp * cy + sr * cp * sy
+        tz = cr * cp * sy - sr * sp * cy
         # error rotation in the body frame: q_err = conj(q_meas) * q_target
         ew = qw * tw + qx * tx + qy * ty + qz * tz
         ex = qw * tx - qx * tw - qy * tz + qz * ty
@@ -167,13 +186,12 @@ class AttitudeControl:
             lim = YAW_MAX_ERROR_ANGLE if ez > 0.0 else -YAW_MAX_ERROR_ANGLE
             self.yaw_t = wrap_pi(self.yaw_t - (ez - lim))
             ez = lim
-        wx = sqrt_controller(ex, c.ang_p_roll, _rp_accel(c.accel_roll_max), dt)
-        wy = sqrt_controller(ey, c.ang_p_pitch, _rp_accel(c.accel_pitch_max), dt)
-        y_acc = max(ACCEL_Y_CONTROLLER_MIN, min(ACCEL_Y_CONTROLLER_MAX, c.accel_yaw_max * 0.5))
-        wz = sqrt_controller(ez, c.ang_p_yaw, y_acc, dt)
+        wx = sqrt_controller(ex, c.ang_p_roll, self._acc_r, dt)
+        wy = sqrt_controller(ey, c.ang_p_pitch, self._acc_p, dt)
+        wz = sqrt_controller(ez, c.ang_p_yaw, self._acc_y, dt)
         # feed-forward: the target's Euler rates as body rates (euler_rate_to_ang_vel)
-        sr, cr = math.sin(r_t), math.cos(r_t)
-        sp, cp = math.sin(p_t), math.cos(p_t)
+        sr, cr = 2.0 * sr * cr, cr * cr - sr * sr  # full-angle from the half-angle terms
+        sp, cp = 2.0 * sp * cp, cp * cp - sp * sp
         er, ep, ey_ = self.rate_r, self.rate_p, self.rate_y
         wx += er - sp * ey_
         wy += cr * ep + sr * cp * ey_

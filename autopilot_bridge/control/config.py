@@ -41,10 +41,11 @@ def pos_config(p: ParameterStore) -> PosConfig:
         jerk_z=min(p["PSC_JERK_Z"], min(9.80665, p["WPNAV_ACCEL_Z"] * 0.01) * 2.0 * math.pi * 20.0 / 5.0),
         angle_max=lean_angle_max(p),
         pos_xy_p=p["PSC_POSXY_P"],
-        vel_xy=PIDGains(p["PSC_VELXY_P"], p["PSC_VELXY_I"], p["PSC_VELXY_D"], imax=10.0,
+        vel_xy=PIDGains(p["PSC_VELXY_P"], p["PSC_VELXY_I"], p["PSC_VELXY_D"], kff=p["PSC_VELXY_FF"], imax=10.0,
                         filt_e_hz=VEL_XY_FILT_HZ, filt_d_hz=VEL_XY_FILT_HZ),
         pos_z_p=p["PSC_POSZ_P"],
         vel_z_p=p["PSC_VELZ_P"],
+        vel_z_ff=p["PSC_VELZ_FF"],
         # PSC_ACCZ_P/I act on cm/s^2 and give throttle x 1000: x 0.1 for m/s^2 -> throttle
         accel_z_pid=PIDGains(p["PSC_ACCZ_P"] * 0.1, p["PSC_ACCZ_I"] * 0.1, 0.0, imax=ACCEL_Z_IMAX,
                              filt_e_hz=ACCEL_Z_FILT_E_HZ),

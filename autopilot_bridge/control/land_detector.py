@@ -27,6 +27,8 @@ class LandDetector:
         self.land_complete = True
         self.land_complete_maybe = True
         self._count_s = 0.0
+        self._dt = -1.0
+        self._alpha = 1.0
         self.acc_n = self.acc_e = self.acc_up = 0.0  # 1 Hz filtered accel (also used by crash check)
 
     @property
@@ -34,7 +36,10 @@ class LandDetector:
         return math.sqrt(self.acc_n * self.acc_n + self.acc_e * self.acc_e + self.acc_up * self.acc_up)
 
     def filter_accel(self, an: float, ae: float, au: float, dt: float) -> None:
-        a = lowpass_alpha(dt, ACCEL_FILTER_HZ)
+        if dt != self._dt:
+            self._dt = dt
+            self._alpha = lowpass_alpha(dt, ACCEL_FILTER_HZ)
+        a = self._alpha
         self.acc_n += a * (an - self.acc_n)
         self.acc_e += a * (ae - self.acc_e)
         self.acc_up += a * (au - self.acc_up)
@@ -43,6 +48,11 @@ class LandDetector:
         self.land_complete = self.land_complete_maybe = landed
         self._count_s = 0.0
         self.acc_n = self.acc_e = self.acc_up = 0.0
+
+    def not_landed(self) -> None:
+        """Flying with the motors above their lower limit: the landed criteria fail at once."""
+        self._count_s = 0.0
+        self.land_complete_maybe = False
 
     def update(self, dt: float, *, armed: bool, taking_off: bool, motors_unlimited: bool,
                throttle_out: float, non_takeoff_throttle: float, motor_at_lower_limit: bool,

@@ -166,20 +166,20 @@ class Motors:
             t = self.thrust
             t[0] = t[1] = t[2] = t[3] = 0.0
             return out
-        t = self._mix(roll, pitch, yaw, throttle)
-        # thrust_to_actuator, inlined (4 motors per step)
-        e, lo, span = self._curve
+        t0, t1, t2, t3 = self._mix(roll, pitch, yaw, throttle)
+        # thrust_to_actuator, inlined: 4 motors per physics step
+        e, lo, span, ca, cb, cc, cinv = self._curve
+        sqrt = math.sqrt
         if e == 0.0:
-            for i in (0, 1, 2, 3):
-                x = t[i]
-                x = 0.0 if x < 0.0 else 1.0 if x > 1.0 else x
-                out[i] = lo + span * x
+            out[0] = lo + span * (0.0 if t0 < 0.0 else 1.0 if t0 > 1.0 else t0)
+            out[1] = lo + span * (0.0 if t1 < 0.0 else 1.0 if t1 > 1.0 else t1)
+            out[2] = lo + span * (0.0 if t2 < 0.0 else 1.0 if t2 > 1.0 else t2)
+            out[3] = lo + span * (0.0 if t3 < 0.0 else 1.0 if t3 > 1.0 else t3)
         else:
-            a, b, c, inv = e - 1.0, (1.0 - e) * (1.0 - e), 4.0 * e, 0.5 / e
-            for i in (0, 1, 2, 3):
-                x = t[i]
-                x = 0.0 if x < 0.0 else 1.0 if x > 1.0 else x
-                out[i] = lo + span * ((a + math.sqrt(b + c * x)) * inv)
+            out[0] = lo + span * (ca + sqrt(cb + cc * (0.0 if t0 < 0.0 else 1.0 if t0 > 1.0 else t0))) * cinv
+            out[1] = lo + span * (ca + sqrt(cb + cc * (0.0 if t1 < 0.0 else 1.0 if t1 > 1.0 else t1))) * cinv
+            out[2] = lo + span * (ca + sqrt(cb + cc * (0.0 if t2 < 0.0 else 1.0 if t2 > 1.0 else t2))) * cinv
+            out[3] = lo + span * (ca + sqrt(cb + cc * (0.0 if t3 < 0.0 else 1.0 if t3 > 1.0 else t3))) * cinv
         return out
 
     @property
@@ -189,9 +189,12 @@ class Motors:
     @cfg.setter
     def cfg(self, config: MotorConfig) -> None:
         self._cfg = config
-        self._curve = (config.thrust_expo, config.spin_min, config.spin_max - config.spin_min)
+        e = config.thrust_expo
+        self._curve = (e, config.spin_min, config.spin_max - config.spin_min, e - 1.0,
+                       (1.0 - e) * (1.0 - e), 4.0 * e, 0.5 / e if e != 0.0 else 0.0)
 
-    def _mix(self, roll: float, pitch: float, yaw: float, throttle: float) -> list[float]:
+    def _mix(self, roll: float, pitch: float, yaw: float,
+             throttle: float) -> tuple[float, float, float, float]:
         lim = self.limit
         lim.roll = lim.pitch = lim.yaw = lim.throttle_lower = lim.throttle_upper = False
         thr_max = self._throttle_thrust_max
@@ -203,37 +206,54 @@ class Motors:
             lim.throttle_upper = True
         # AC_AttitudeControl_Multi::update_throttle_rpy_mix: mix toward hover for attitude room
         mix = self.throttle_rpy_mix
-        thr_avg_max = max(throttle, throttle * (1.0 - mix) + self.throttle_hover * mix)
-        thr_avg_max = min(max(thr_avg_max, throttle), thr_max)
-        best_rpy = min(0.5, thr_avg_max)
+        thr_avg_max = throttle * (1.0 - mix) + self.throttle_hover * mix
+        if thr_avg_max < throttle:
+            thr_avg_max = throttle
+        if thr_avg_max > thr_max:
+            thr_avg_max = thr_max
+        best_rpy = 0.5 if thr_avg_max > 0.5 else thr_avg_max
         # roll + pitch per motor (order 1..4)
         rp0 = -0.5 * roll + 0.5 * pitch
         rp1 = 0.5 * roll - 0.5 * pitch
         rp2 = 0.5 * roll + 0.5 * pitch
         rp3 = -0.5 * roll - 0.5 * pitch
         # yaw room: on the motors yaw speeds up, room above; on the others, room below
+        # (only the tightest motor matters; the 0-floor then comes from the headroom minimum)
         if yaw >= 0.0:  # CCW motors (0, 1) go up, CW (2, 3) go down
-            allowed = min(max(1.0 - (best_rpy + rp0), 0.0), max(1.0 - (best_rpy + rp1), 0.0),
-                          max(best_rpy + rp2, 0.0), max(best_rpy + rp3, 0.0)) * 2.0
+            up = rp0 if rp0 > rp1 else rp1
+            dn = rp2 if rp2 < rp3 else rp3
+            a1 = 1.0 - (best_rpy + up)
+            a2 = best_rpy + dn
         else:
-            allowed = min(max(best_rpy + rp0, 0.0), max(best_rpy + rp1, 0.0),
-                          max(1.0 - (best_rpy + rp2), 0.0), max(1.0 - (best_rpy + rp3), 0.0)) * 2.0
-        allowed = min(allowed, 1.0)
-        if allowed < self.cfg.yaw_headroom:
-            allowed = self.cfg.yaw_headroom
+            up = rp2 if rp2 > rp3 else rp3
+            dn = rp0 if rp0 < rp1 else rp1
+            a1 = 1.0 - (best_rpy + up)
+            a2 = best_rpy + dn
+        allowed = 2.0 * (a1 if a1 < a2 else a2)
+        if allowed > 1.0:
+            allowed = 1.0
+        headroom = self._cfg.yaw_headroom
+        if allowed < headroom:
+            allowed = headroom
         if yaw > allowed:
             yaw, lim.yaw = allowed, True
         elif yaw < -allowed:
             yaw, lim.yaw = -allowed, True
         hy = 0.5 * yaw
         t0, t1, t2, t3 = rp0 + hy, rp1 + hy, rp2 - hy, rp3 - hy
-        lo = min(t0, t1, t2, t3)
-        hi = max(t0, t1, t2, t3)
+        lo = t0 if t0 < t1 else t1
+        lo = lo if lo < t2 else t2
+        lo = lo if lo < t3 else t3
+        hi = t0 if t0 > t1 else t1
+        hi = hi if hi > t2 else t2
+        hi = hi if hi > t3 else t3
         scale = 1.0
         if hi - lo > 1.0:
             scale = 1.0 / (hi - lo)
         if thr_avg_max + lo < 0.0:
-            scale = min(scale, -thr_avg_max / lo)
+            s2 = -thr_avg_max / lo
+            if s2 < scale:
+                scale = s2
         hi *= scale
         lo *= scale
         best_rpy = -lo
@@ -251,8 +271,8 @@ class Motors:
         base = best_rpy + adj
         self.throttle_out = base
         t = self.thrust
-        t[0] = base + scale * t0
-        t[1] = base + scale * t1
-        t[2] = base + scale * t2
-        t[3] = base + scale * t3
-        return t
+        t[0] = m0 = base + scale * t0
+        t[1] = m1 = base + scale * t1
+        t[2] = m2 = base + scale * t2
+        t[3] = m3 = base + scale * t3
+        return m0, m1, m2, m3

@@ -72,6 +72,7 @@ class PosConfig:
     vel_xy: PIDGains = None  # type: ignore[assignment]
     pos_z_p: float = 1.0
     vel_z_p: float = 5.0
+    vel_z_ff: float = 0.0
     accel_z_pid: PIDGains = None  # type: ignore[assignment]
 
     def __post_init__(self) -> None:
@@ -85,7 +86,7 @@ class PosControl:
     """Horizontal + vertical position control; the output is lean angles and collective thrust."""
 
     def __init__(self, config: PosConfig, throttle_hover: float) -> None:
-        self.cfg = config
+        self._set_limits(config)
         # desired trajectory (shaped) and tracking targets, horizontal NE
         self.pos_n = self.pos_e = 0.0
         self.vel_des_n = self.vel_des_e = 0.0
@@ -113,8 +114,15 @@ class PosControl:
         self.throttle_hover = throttle_hover
         self._althold_lean_max = config.angle_max
 
+    def _set_limits(self, config: PosConfig) -> None:
+        """Keep the config and the error limits derived from it (AC_P_1D/2D::set_limits)."""
+        self.cfg = c = config
+        self._emax_xy = inv_sqrt_controller(c.speed_xy, c.pos_xy_p, c.accel_xy) if c.pos_xy_p > 0.0 else 0.0
+        self._emax_up = inv_sqrt_controller(c.speed_up, c.pos_z_p, c.accel_z) if c.pos_z_p > 0.0 else 0.0
+        self._emax_dn = inv_sqrt_controller(c.speed_down, c.pos_z_p, c.accel_z) if c.pos_z_p > 0.0 else 0.0
+
     def set_config(self, config: PosConfig) -> None:
-        self.cfg = config
+        self._set_limits(config)
         self._vel_n.set_gains(config.vel_xy)
         self._vel_e.set_gains(config.vel_xy)
         self._acc_z.set_gains(config.accel_z_pid)
@@ -330,8 +338,7 @@ class PosControl:
         # position P with the error limited to what speed_xy/accel_xy allow (AC_P_2D moves the target)
         en, ee = self.pos_n - pn, self.pos_e - pe
         if c.pos_xy_p > 0.0:
-            emax = inv_sqrt_controller(c.speed_xy, c.pos_xy_p, c.accel_xy)
-            en, ee, limited = limit_length_xy(en, ee, emax)
+            en, ee, limited = limit_length_xy(en, ee, self._emax_xy)
             if limited:
                 self.pos_n, self.pos_e = pn + en, pe + ee
         self._perr_n, self._perr_e = en, ee
@@ -367,8 +374,7 @@ class PosControl:
         # position P limited by the climb/descent speeds and accel_z (AC_P_1D::set_limits)
         err = self.pos_z - alt
         if c.pos_z_p > 0.0:
-            up_max = inv_sqrt_controller(c.speed_up, c.pos_z_p, c.accel_z)
-            dn_max = inv_sqrt_controller(c.speed_down, c.pos_z_p, c.accel_z)
+            up_max, dn_max = self._emax_up, self._emax_dn
             if err > up_max:
                 err = up_max
                 self.pos_z = alt + err
@@ -381,7 +387,7 @@ class PosControl:
         self.vel_tgt_z = corr + self.vel_des_z
         # velocity P (PSC_VELZ_P) -> acceleration target
         self._verr_z = self.vel_tgt_z - climb
-        self.acc_tgt_z = c.vel_z_p * self._verr_z + self.acc_des_z
+        self.acc_tgt_z = c.vel_z_p * self._verr_z + c.vel_z_ff * self.vel_tgt_z + self.acc_des_z
         self._lim_z = 0.0
         if throttle_upper and self.acc_tgt_z > 0.0:
             self._lim_z = 1.0

@@ -118,9 +118,9 @@ def shape_pos_vel_accel(pos_input: float, vel_input: float, accel_input: float,
     if accel_min >= 0.0 or accel_max <= 0.0:
         return accel
     pos_error = pos_input - pos
-    # the sqrt controller manages the approach, so the limit opposite to the error applies
-    accel_tc_max = -0.5 * accel_min if pos_error > 0.0 else 0.5 * accel_max
-    kpv = 0.5 * jerk_max / accel_tc_max
+    # CONTROL_TIME_CONSTANT_RATIO = 2: the position loop plans with half the acceleration
+    kpv = 0.5 * jerk_max / max(-accel_min, accel_max)
+    accel_tc_max = 0.5 * min(-accel_min, accel_max)
     vel_target = sqrt_controller(pos_error, kpv, accel_tc_max, dt)
     if vel_min < 0.0 and vel_max > 0.0:
         vel_target = constrain(vel_target, vel_min, vel_max)

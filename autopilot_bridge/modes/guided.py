@@ -106,10 +106,10 @@ class ModeGuided(Mode):
 
     @property
     def timeout_s(self) -> float:
-        return max(self.ap.params["GUID_TIMEOUT"], 0.1)
+        return self.ap.guid_timeout  # max(GUID_TIMEOUT, 0.1), cached by the autopilot
 
     def timed_out(self) -> bool:
-        return self.ap.now - self.update_time > self.timeout_s
+        return self.ap.now - self.update_time > self.ap.guid_timeout
 
     def set_speed_xy(self, speed: float) -> bool:
         self._speed_xy = speed
