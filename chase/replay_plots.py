@@ -40,9 +40,23 @@ def plot_trajectories_3d(cols: Mapping[str, np.ndarray], title: str = "") -> "Fi
         if len(n):
             ax.scatter([e[0]], [n[0]], [up[0]], color=colour, marker="o", s=25)
             ax.scatter([e[-1]], [n[-1]], [up[-1]], color=colour, marker="x", s=35)
+    _equal_horizontal(ax, cols)
     ax.set(xlabel="east (m)", ylabel="north (m)", zlabel="altitude (m)", title=title or "trajectories")
     ax.legend(loc="upper left", fontsize=8)
     return fig
+
+
+def _equal_horizontal(ax, cols: Mapping[str, np.ndarray]) -> None:  # noqa: ANN001 - a 3D Axes
+    """Same metres per unit north and east (a straight chase must not look like a zigzag)."""
+    n = np.concatenate([cols["chaser_n"], cols["intruder_n"]])
+    e = np.concatenate([cols["chaser_e"], cols["intruder_e"]])
+    n, e = n[np.isfinite(n)], e[np.isfinite(e)]
+    if not len(n) or not len(e):
+        return
+    half = max(float(np.ptp(n)), float(np.ptp(e)), 2.0) / 2.0 * 1.05
+    cn, ce = (n.max() + n.min()) / 2.0, (e.max() + e.min()) / 2.0
+    ax.set_xlim(ce - half, ce + half)
+    ax.set_ylim(cn - half, cn + half)
 
 
 def plot_timeseries(cols: Mapping[str, np.ndarray], title: str = "") -> "Figure":
