@@ -26,8 +26,8 @@ from missions.player import MissionPlayer  # noqa: E402
 PHYSICS_HZ = 400.0
 SAMPLE_EVERY = 20  # record at 20 Hz
 SETTLE_S = 3.0
-CROSS_TRACK_M = 1.5
-ALONG_M = 3.0
+CROSS_TRACK_M = 1.0  # measured worst: 0.68 m (waypoint_route's takeoff), most missions < 0.3 m
+ALONG_M = 1.5  # measured worst: 0.74 m (evasive_sprint while jinking)
 WINDOW_S = 5.0
 
 
@@ -79,11 +79,11 @@ def tracking_errors(player: MissionPlayer, times: np.ndarray, actual: np.ndarray
 
 
 def test_intruder_flies_the_zigzag_on_its_path():
-    player, times, actual = fly("zigzag", 16.0)
+    player, times, actual = fly("zigzag", 12.0)
     cross, along = tracking_errors(player, times, actual)
     assert cross.max() < CROSS_TRACK_M, f"cross-track max {cross.max():.2f} m"
     assert along.max() < ALONG_M, f"along-track max {along.max():.2f} m"
-    assert np.linalg.norm(actual[-1] - actual[0]) > 30.0  # it really went somewhere
+    assert np.linalg.norm(actual[-1] - actual[0]) > 25.0  # it really went somewhere
 
 
 @pytest.mark.slow
@@ -99,6 +99,7 @@ def test_every_library_mission_flies_on_its_path(name):
 def test_evasion_flies_physically():
     # a chaser 3 m behind the intruder the whole time: the jink and sprint rules fire in flight
     player, times, actual = fly("evasive_sprint", 30.0, chaser_offset=np.array([-3.0, 0.0, 0.0]))
-    assert {k for _, k in player.evasion.events} >= {"jink"}
+    assert {k for _, k in player.evasion.events} == {"jink", "sprint"}
     cross, along = tracking_errors(player, times, actual)
-    assert cross.max() < 2.0 * CROSS_TRACK_M, f"cross-track max {cross.max():.2f} m while evading"
+    assert cross.max() < CROSS_TRACK_M, f"cross-track max {cross.max():.2f} m while evading"
+    assert along.max() < ALONG_M, f"along-track max {along.max():.2f} m while evading"
