@@ -116,7 +116,9 @@ def vfr_hud(v: VehicleView, now: float, c: Context) -> MAVLinkMessage:
 
 
 def sys_status(v: VehicleView, now: float, c: Context) -> MAVLinkMessage:
-    health = SENSORS
+    # The fence is off (not present, not enabled) and so not failed: its health bit is set, as
+    # GCS_Common does; without it MAVProxy reports "fence breach".
+    health = SENSORS | M.MAV_SYS_STATUS_GEOFENCE
     if not v.position_ok(now):
         health &= ~(M.MAV_SYS_STATUS_AHRS | M.MAV_SYS_STATUS_SENSOR_GPS)
     present = SENSORS | PREARM
