@@ -1,6 +1,5 @@
 """QGC WPL 110 import: the shipped sample converts to the right NED, bad lines are named."""
 
-
 import numpy as np
 import pytest
 
