@@ -233,11 +233,17 @@ def run_replay(prep: PreparedReplay, policy: Any, trained_scale: Any = None, *, 
                 # poses (airborne, GUIDED) come from the mission and the seed all the same.
                 v.reset(prep.seed, airborne=True)
             last_index: int | None = None
+            boot0_s: float | None = None
 
             def on_step(info: dict[str, Any], reward: float) -> None:
-                nonlocal last_index, frames_seen
+                nonlocal last_index, frames_seen, boot0_s
                 t, it = v.telemetry, v.intruder
-                sim_t = info.get("sim_time_s")
+                sim_t = info.get("sim_time_s")  # lockstep: from the CMD_ADVANCE ack
+                if sim_t is None and t is not None and t.time_boot_ms is not None:
+                    # free-running: the chaser's boot clock, from one period before the first step
+                    if boot0_s is None:
+                        boot0_s = t.time_boot_ms / 1000.0 - cfg.control_period_s
+                    sim_t = round(t.time_boot_ms / 1000.0 - boot0_s, 3)
                 rec = StepRecord(
                     step=int(info["step"]),
                     time_s=sim_t if sim_t is not None else info["step"] * cfg.control_period_s,

@@ -63,3 +63,18 @@ def test_sitl_replay_is_deterministic_for_a_seed(tmp_path: Path) -> None:
     assert _replay(tmp_path / "b", "--seed", "3", "--no-video") == 0
     a, b = ((tmp_path / x / "steps.csv").read_text() for x in "ab")
     assert a == b and len(a.splitlines()) == 41
+
+
+def test_sitl_replay_in_real_time(tmp_path: Path) -> None:
+    import time
+
+    out = tmp_path / "run"
+    started = time.monotonic()
+    assert _replay(out, "--realtime", "--duration", "3", "--no-video") == 0
+    assert time.monotonic() - started >= 3.0  # paced by the wall clock, not lockstep
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["lockstep"] is False and metrics["steps"] == 30 and metrics["failure"] is None
+    assert_metrics_match_csv(metrics, out / "steps.csv", 0.1)
+    times = [float(line.split(",")[1]) for line in (out / "steps.csv").read_text().splitlines()[1:]]
+    assert times == sorted(times) and 2.0 < times[-1] < 4.5  # simulated seconds since the reset
+    assert (out / "sitl.tlog").stat().st_size > 0
