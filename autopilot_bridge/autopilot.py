@@ -626,8 +626,8 @@ class Autopilot:
               reboot: bool = False) -> None:
         """World reset of this vehicle (also resets the physics through ``vehicle.reset``).
 
-        airborne: hovering at rest, armed, GUIDED holding position, home set (kept if already set,
-        else the ground under the EKF origin). Otherwise on the ground, disarmed, STABILIZE.
+        airborne: hovering at rest, armed, GUIDED holding position, the estimator converged, home
+        set (kept if already set, else the ground under the EKF origin). Otherwise on the ground, disarmed, STABILIZE.
         ``reboot`` also restarts the estimator's settling time and forgets home (a fresh boot) at the
         next ``update``'s time.
         """
@@ -645,6 +645,7 @@ class Autopilot:
             self.home_set = False
             self.estimator.reboot(self.now)
         if airborne:
+            self.estimator.force_settled(self.now)
             if not self.home_set:
                 rest = getattr(getattr(self.vehicle, "config", None), "rest_height_m", 0.0)
                 self._set_home(0.0, 0.0, -float(rest))

@@ -18,6 +18,10 @@ class Estimator:
     def reboot(self, now_s: float) -> None:
         self.boot_time_s = now_s
 
+    def force_settled(self, now_s: float) -> None:
+        """A world reset straight into flight: the estimate counts as converged already."""
+        self.boot_time_s = min(self.boot_time_s, now_s - self.settle_time_s())
+
     def settle_time_s(self) -> float:
         return max(0.0, float(self._params["SIM_EKF_SETTLE"]))
 

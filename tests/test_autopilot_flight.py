@@ -1,0 +1,267 @@
+"""The autopilot flying the real JSBSim Iris (flightsim.Multirotor): MAVLINK.md's observed figures.
+
+Each test simulates at full speed (no pacing). Reference: ArduCopter SITL as measured in MAVLINK.md
+("Observed on a real ArduCopter SITL"); tolerances allow for the different airframe model.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+import pytest
+
+from autopilot_bridge.autopilot import LANDED_IN_AIR, LANDED_ON_GROUND, LANDED_TAKEOFF, Autopilot
+from autopilot_bridge.modes import ModeNumber
+from autopilot_bridge.modes.yaw import YawRequest
+from autopilot_bridge.parameters import ParameterStore
+from flightsim.geodesy import CMAC
+from flightsim.multirotor import Multirotor
+
+NO_YAW = YawRequest()
+
+
+class Sim:
+    """One vehicle + autopilot stepped in lockstep; ``run`` advances simulated seconds."""
+
+    def __init__(self, **params: float) -> None:
+        self.vehicle = Multirotor()
+        self.params = ParameterStore()
+        for name, value in params.items():
+            self.params.set(name, value, persist=False)
+        self.ap = Autopilot(self.vehicle, self.params, CMAC, "chaser")
+        self.t = 0.0
+
+    @property
+    def s(self):
+        return self.vehicle.state
+
+    def run(self, seconds: float, each: Callable[[], None] | None = None,
+            until: Callable[[], bool] | None = None) -> float:
+        dt = self.vehicle.dt
+        for _ in range(int(round(seconds / dt))):
+            self.vehicle.step(self.ap.update(self.t))
+            self.t += dt
+            if each is not None:
+                each()
+            if until is not None and until():
+                break
+        return self.t
+
+    def arm_guided(self) -> None:
+        self.run(self.params["SIM_EKF_SETTLE"] + 0.1)
+        assert self.ap.request_mode(ModeNumber.GUIDED).accepted
+        assert self.ap.arm().accepted
+
+    def hover(self, alt: float = 10.0) -> None:
+        self.ap.place((0.0, 0.0, -alt), 0.0, airborne=True)
+        self.run(0.5)
+
+    def send_vel(self, vel: tuple[float, float, float], seconds: float, yaw: YawRequest = NO_YAW,
+                 each: Callable[[], None] | None = None) -> None:
+        """Stream a velocity setpoint at 4 Hz, as a client would."""
+        for _ in range(int(round(seconds / 0.25))):
+            self.ap.guided.set_velaccel(np.array(vel), None, yaw)
+            self.run(0.25, each)
+
+    def speed(self) -> float:
+        return float(math.hypot(self.s.velocity_ned[0], self.s.velocity_ned[1]))
+
+
+def test_takeoff_to_10m_timing_without_overshoot() -> None:
+    sim = Sim()
+    sim.arm_guided()
+    home_down = sim.ap.home_ned[2]
+    assert sim.ap.user_takeoff(10.0).accepted
+    t0 = sim.t
+    assert sim.ap.takeoff_running and sim.ap.landed_state() == LANDED_ON_GROUND
+    alts: list[tuple[float, float, float]] = []
+    sim.run(15.0, lambda: alts.append((sim.t - t0, -(sim.s.position_ned[2] - home_down),
+                                       -sim.s.velocity_ned[2])))
+    a = np.array(alts)
+    t95 = a[np.argmax(a[:, 1] >= 9.5), 0]
+    assert 7.0 < t95 < 10.0  # real SITL: 8.5 s to 9.5 m
+    assert a[:, 2].max() < 2.5 * 1.1  # WPNAV_SPEED_UP
+    assert a[:, 1].max() < 10.0 + 0.1  # "no overshoot" (a few cm here)
+    assert a[-1, 1] == pytest.approx(10.0, abs=0.03)
+    assert sim.ap.mode == ModeNumber.GUIDED and sim.ap.armed and not sim.ap.land_complete
+    assert not sim.ap.takeoff_running and sim.ap.landed_state() == LANDED_IN_AIR
+    assert abs(sim.s.position_ned[0]) < 0.05 and abs(sim.s.position_ned[1]) < 0.05
+
+
+def test_velocity_step_reaches_90_percent_holds_altitude_and_faces_travel() -> None:
+    sim = Sim()
+    sim.hover()
+    alt0 = -sim.s.position_ned[2]
+    log: list[tuple[float, float, float, float]] = []
+    t0 = sim.t
+    sim.send_vel((0.0, 2.0, 0.0), 6.0, each=lambda: log.append(
+        (sim.t - t0, sim.s.velocity_ned[1], -sim.s.position_ned[2] - alt0, sim.s.euler[2])))
+    a = np.array(log)
+    t90 = a[np.argmax(a[:, 1] >= 1.8), 0]
+    assert 1.0 < t90 < 2.0  # real: ~1.45 s
+    assert a[:, 1].max() < 2.1
+    assert np.abs(a[-200:, 1] - 2.0).max() < 0.03  # steady 2.00
+    assert np.abs(a[:, 2]).max() < 0.05  # altitude held within a few cm
+    assert a[-1, 3] == pytest.approx(math.pi / 2, abs=math.radians(3))  # nose east, along travel
+
+
+def test_yaw_rate_30_dps_is_achieved_while_flying_forward() -> None:
+    sim = Sim()
+    sim.hover()
+    rates: list[float] = []
+    yaw = YawRequest("rate", rate_rads=math.radians(30.0))
+    sim.send_vel((0.0, 0.0, 0.0), 2.0, yaw)
+    sim.send_vel((0.0, 0.0, 0.0), 3.0, yaw, each=lambda: rates.append(sim.s.body_rates[2]))
+    assert math.degrees(float(np.mean(rates))) == pytest.approx(30.0, abs=1.5)
+
+
+def test_guided_timeout_decelerates_and_holds_still_guided() -> None:
+    sim = Sim()
+    sim.hover()
+    sim.send_vel((2.0, 0.0, 0.0), 4.0)
+    last = sim.t - 0.25  # the last setpoint's time
+    timeout = sim.params["GUID_TIMEOUT"]
+    sim.run(last + timeout - sim.t)
+    assert sim.speed() == pytest.approx(2.0, abs=0.05)  # not before the timeout
+    t_out = sim.t
+    sim.run(4.0, until=lambda: sim.speed() < 0.1)
+    assert sim.t - t_out < 2.5  # real: falls after ~0.4 s, below 0.1 m/s ~1.3 s later
+    sim.run(3.0)
+    assert sim.speed() < 0.05
+    assert sim.ap.mode == ModeNumber.GUIDED and sim.ap.armed and not sim.ap.land_complete
+    pos = sim.s.position_ned.copy()
+    sim.run(3.0)
+    assert np.linalg.norm(sim.s.position_ned - pos) < 0.1  # holding
+
+
+def test_stop_and_hold_and_bad_setpoint_stop_from_2mps() -> None:
+    sim = Sim()
+    sim.hover()
+    sim.send_vel((2.0, 0.0, 0.0), 4.0)
+    sim.ap.guided.stop_and_hold()
+    t0 = sim.t
+    sim.run(4.0, until=lambda: sim.speed() < 0.1)
+    assert sim.t - t0 < 2.5  # real: below 0.1 m/s in ~1.5 s
+    sim.send_vel((2.0, 0.0, 0.0), 4.0)
+    assert sim.ap.guided.set_velaccel(np.array([math.nan, 0.0, 0.0]), None, NO_YAW) is False
+    t0 = sim.t
+    sim.run(4.0, until=lambda: sim.speed() < 0.1)
+    assert sim.t - t0 < 2.5 and sim.ap.mode == ModeNumber.GUIDED
+
+
+def test_position_target_travels_at_most_wpnav_speed() -> None:
+    sim = Sim(WPNAV_SPEED=500)
+    sim.hover()
+    top = []
+    sim.ap.guided.set_destination(np.array([30.0, 0.0, -12.0]), NO_YAW)
+    sim.run(14.0, lambda: top.append(sim.speed()))
+    assert max(top) < 5.0 * 1.05
+    assert np.linalg.norm(sim.s.position_ned - np.array([30.0, 0.0, -12.0])) < 0.2
+    assert sim.ap.position_target().type_mask & 0x8  # velocity ignored: a position target
+
+
+def test_in_flight_disarm_refused_unless_forced() -> None:
+    sim = Sim()
+    sim.hover()
+    assert not sim.ap.disarm().accepted and sim.ap.armed
+    assert sim.ap.disarm(force=True).accepted and not sim.ap.armed
+    sim.run(0.1)
+    assert list(sim.ap.update(sim.t)) == [0.0, 0.0, 0.0, 0.0]
+
+
+def test_land_descends_at_land_speed_touches_down_and_disarms() -> None:
+    sim = Sim()
+    sim.hover(alt=6.0)
+    assert sim.ap.request_mode(ModeNumber.LAND).accepted
+    climbs: list[float] = []
+    touchdown: list[float] = []
+
+    def each() -> None:
+        climbs.append(-sim.s.velocity_ned[2])
+        if not touchdown and sim.s.on_ground:
+            touchdown.append(sim.t)
+    sim.run(25.0, each, until=lambda: not sim.ap.armed)
+    assert not sim.ap.armed and sim.ap.land_complete
+    assert min(climbs) == pytest.approx(-0.5, abs=0.08)  # LAND_SPEED below LAND_ALT_LOW
+    assert 1.0 < sim.t - touchdown[0] < 4.5  # real: disarms ~2.5 s after touchdown
+    assert sim.ap.landed_state() == LANDED_ON_GROUND
+
+
+def test_arm_without_takeoff_auto_disarms_after_disarm_delay() -> None:
+    sim = Sim()
+    sim.arm_guided()
+    t0 = sim.t
+    sim.ap.guided.set_velaccel(np.array([1.0, 0.0, -1.0]), None, NO_YAW)  # never takes off
+    sim.run(12.0, until=lambda: not sim.ap.armed)
+    assert not sim.ap.armed
+    assert sim.t - t0 == pytest.approx(sim.params["DISARM_DELAY"], abs=0.1)
+    assert sim.s.on_ground and -sim.s.position_ned[2] < 0.2
+    assert ("Disarming motors" in [text for _, text in sim.ap.pop_statustexts()])
+
+
+def test_velocity_command_during_takeoff_before_liftoff_stays_on_ground() -> None:
+    sim = Sim()
+    sim.arm_guided()
+    assert sim.ap.user_takeoff(10.0).accepted
+    sim.run(0.2)  # still spooling
+    sim.ap.guided.set_velaccel(np.array([0.0, 0.0, -1.0]), None, NO_YAW)
+    sim.run(3.0)
+    assert sim.ap.land_complete and -sim.s.position_ned[2] < 0.2 and not sim.ap.takeoff_running
+
+
+def test_takeoff_refusals() -> None:
+    sim = Sim()
+    sim.run(6.0)
+    sim.ap.request_mode(ModeNumber.GUIDED)
+    assert not sim.ap.user_takeoff(10.0).accepted  # disarmed
+    sim.ap.arm()
+    assert not sim.ap.user_takeoff(-1.0).accepted  # not above the current altitude
+    assert sim.ap.user_takeoff(5.0).accepted
+    assert sim.ap.landed_state() in (LANDED_ON_GROUND, LANDED_TAKEOFF)
+    sim.run(8.0)
+    assert not sim.ap.user_takeoff(10.0).accepted  # already flying
+
+
+def test_brake_and_loiter_hold_position() -> None:
+    sim = Sim()
+    sim.hover()
+    sim.send_vel((3.0, 0.0, 0.0), 3.0)
+    assert sim.ap.request_mode(ModeNumber.BRAKE).accepted
+    # BRAKE shapes with 7.5 m/s^2 but PSC_JERK_XY 5 m/s^3: an exponential stop (tau = a/j = 1.5 s)
+    sim.run(1.0)
+    assert sim.speed() < 2.0
+    sim.run(5.0)
+    assert sim.speed() < 0.1
+    assert not sim.ap.in_guided_mode()
+    assert sim.ap.request_mode(ModeNumber.LOITER).accepted
+    pos = sim.s.position_ned.copy()
+    sim.run(5.0)
+    assert np.linalg.norm(sim.s.position_ned - pos) < 0.3
+
+
+@pytest.mark.slow
+def test_rtl_climbs_returns_and_lands_at_home() -> None:
+    sim = Sim(RTL_LOIT_TIME=1000)
+    sim.arm_guided()
+    sim.ap.user_takeoff(5.0)
+    sim.run(9.0)
+    sim.ap.guided.set_destination(np.array([20.0, 10.0, -5.0]), NO_YAW)
+    sim.run(12.0)
+    assert sim.ap.request_mode(ModeNumber.RTL).accepted
+    peak = []
+    sim.run(60.0, lambda: peak.append(-sim.s.position_ned[2]), until=lambda: not sim.ap.armed)
+    assert max(peak) > 14.0  # RTL_ALT 15 m
+    assert not sim.ap.armed and np.linalg.norm(sim.s.position_ned[:2]) < 0.5
+
+
+@pytest.mark.slow
+def test_gcs_failsafe_returns_to_launch_when_enabled() -> None:
+    sim = Sim(FS_GCS_ENABLE=1)
+    sim.arm_guided()
+    sim.ap.gcs_heartbeat(sim.t)
+    sim.ap.user_takeoff(5.0)
+    sim.run(10.0)
+    assert sim.ap.mode == ModeNumber.RTL and sim.ap.failsafe_active()
+    assert any("GCS Failsafe" in text for _, text in sim.ap.pop_statustexts())
