@@ -181,7 +181,8 @@ def compute_metrics(cols: Mapping[str, np.ndarray], control_period_s: float, *, 
                     collision_distance_m: float = COLLISION_DISTANCE_M) -> dict[str, Any]:
     """The replay's numbers from its step columns.
 
-    tracked: every planned step flown, no ``lost_steps`` consecutive steps out of view, no flight failure.
+    tracked: every planned step flown, no ``lost_steps`` consecutive steps out of view, no flight failure,
+    and the intruder seen at least once (a replay shorter than ``lost_steps`` that never saw it is not tracked).
     time_in_view_s: in-view steps x control period. mean_centring_error: over in-view steps (0 centre,
     1 corner). collisions: separate approaches closer than ``collision_distance_m`` (collision_steps
     counts the steps). Distances are the true ones; NaN distances (no ground truth) are skipped.
@@ -199,7 +200,7 @@ def compute_metrics(cols: Mapping[str, np.ndarray], control_period_s: float, *, 
     evading_known = evading is not None and bool(np.isfinite(evading).any())
     reward = cols["reward"]
     metrics: dict[str, Any] = {
-        "tracked": bool(n > 0 and complete and longest_lost < lost_steps and failure is None),
+        "tracked": bool(in_view.any() and complete and longest_lost < lost_steps and failure is None),
         "steps": n,
         "planned_steps": planned_steps,
         "duration_s": n * control_period_s,

@@ -88,7 +88,7 @@ def assert_metrics_match_csv(metrics: dict, csv_path: Path, period: float) -> No
         else:
             assert metrics[key] == pytest.approx(value, rel=1e-9, abs=1e-9), key
     assert metrics["tracked"] == (expected["longest_out_of_view_steps"] < 50 and metrics["failure"] is None
-                                  and metrics["steps"] >= metrics["planned_steps"])
+                                  and metrics["steps"] >= metrics["planned_steps"] and expected["time_in_view_s"] > 0)
 
 
 def count_frames(path: Path) -> tuple[int, tuple[int, int]]:
@@ -124,6 +124,7 @@ def test_metrics_from_synthetic_steps() -> None:
     assert compute_metrics(columns_of(synthetic_records(lost=(10, 59))), 0.1, planned_steps=120)["tracked"]
     assert not compute_metrics(cols, 0.1, planned_steps=121)["tracked"]
     assert not compute_metrics(cols, 0.1, planned_steps=120, failure="vehicle disarmed")["tracked"]
+    assert not compute_metrics(columns_of(synthetic_records(30, lost=(0, 30))), 0.1, planned_steps=30)["tracked"]
 
 
 def test_step_log_round_trip_and_metrics_match_csv(tmp_path: Path) -> None:
