@@ -137,13 +137,17 @@ def test_fuzz_every_port(tmp_path) -> None:
         hb = gcs.wait_heartbeat(timeout=30)
         assert hb is not None and proc.poll() is None
         _, extra_addr = extra.recvfrom(4096)  # where the second UDP output sends from
-        gcs_addr = gcs.last_address
+        gcs_addr = next(iter(gcs.clients))  # where the default UDP output sends from
         # The chaser hovering in GUIDED, armed; telemetry at 10 Hz to watch its envelope.
         gcs.mav.command_long_send(1, wc.WORLD_CONTROL_COMPID, wc.CMD_RESET, 0, 7, 1, 0, 0, 0, 0, 0)
         ack = gcs.recv_match(type="COMMAND_ACK", blocking=True, timeout=10)
         assert ack is not None and ack.command == wc.CMD_RESET and ack.result == 0
+        # A monitor on its own TCP link (never fuzzed, so its stream rates stay as asked).
+        mon = mavutil.mavlink_connection(f"tcp:127.0.0.1:{5760 + 10 * inst}", source_system=253,
+                                         dialect="ardupilotmega")
+        assert mon.wait_heartbeat(timeout=10) is not None
         for sysid in (1, 2):
-            gcs.mav.request_data_stream_send(sysid, 0, M.MAV_DATA_STREAM_ALL, 10, 1)
+            mon.mav.request_data_stream_send(sysid, 0, M.MAV_DATA_STREAM_ALL, 10, 1)
 
         # Send to every port: the default UDP output's socket, the --out socket, TCP connections.
         udp = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -153,7 +157,7 @@ def test_fuzz_every_port(tmp_path) -> None:
             s.setblocking(False)
             tcp_socks.append(s)  # tcp_socks[0] never reads: its queue must be bounded, not fatal
         rng = random.Random(20240607)
-        worst = {"speed": 0.0, "tilt": 0.0, "nonfinite": 0}
+        worst = {"speed": 0.0, "tilt": 0.0, "nonfinite": 0, "samples": 0}
         sent = 0
         t_start = time.monotonic()
         for data in _datagrams(rng, N_DATAGRAMS):
@@ -177,7 +181,8 @@ def test_fuzz_every_port(tmp_path) -> None:
                             pass
                     except (BlockingIOError, OSError):
                         pass
-                _watch(gcs, worst)
+                _watch(mon, worst)
+                _drain(gcs)
                 assert proc.poll() is None, "SITL died during the fuzz"
             if sent % 25_000 == 0 and sent:
                 # a peer that vanishes mid-stream
@@ -201,12 +206,12 @@ def test_fuzz_every_port(tmp_path) -> None:
                         and m.get_srcSystem() == 1:
                     answered = True
                     break
-                if m is not None:
-                    _watch_msg(m, worst)
+            _watch(mon, worst)
         assert answered, "SITL stopped answering after the fuzz"
         hb = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=5)
         assert hb is not None
-        status = gcs.recv_match(type="SYS_STATUS", blocking=True, timeout=5)
+        status = mon.recv_match(type="SYS_STATUS", blocking=True, timeout=5)
+        assert worst["samples"] > 100, worst  # the monitor really watched the flight
         assert worst["nonfinite"] == 0
         assert worst["speed"] < 60.0, worst
         print(f"fuzz: {sent} datagrams in {elapsed:.1f} s; worst speed {worst['speed']:.1f} m/s, "
@@ -215,6 +220,8 @@ def test_fuzz_every_port(tmp_path) -> None:
     finally:
         for s in tcp_socks:
             s.close()
+        if "mon" in locals():
+            mon.close()
         gcs.close()
         extra.close()
         if proc.poll() is None:
@@ -225,19 +232,47 @@ def test_fuzz_every_port(tmp_path) -> None:
                 proc.kill()
         logf.close()
     assert proc.returncode == 0, (tmp_path / "sitl.log").read_text()[-3000:]
-    # The tlog of the run reads back.
+    # The tlog of the run reads back, and holds the whole story: check the envelope on all of it.
     conn = mavutil.mavlink_connection(str(tmp_path / "fuzz.tlog"), dialect="ardupilotmega")
-    assert conn.recv_match(type="HEARTBEAT") is not None
+    story = {"resets": 0, "arms": 0, "modes": set(), "max_speed": 0.0, "max_alt": 0.0, "lpos": 0, "bad": 0}
+    armed_before = {1: False, 2: False}
+    while (m := conn.recv_match()) is not None:
+        t = m.get_type()
+        if t == "COMMAND_ACK" and m.get_srcComponent() == wc.WORLD_CONTROL_COMPID and m.command == wc.CMD_RESET \
+                and m.result == 0:
+            story["resets"] += 1
+        elif t == "HEARTBEAT" and m.get_srcComponent() == 1 and m.get_srcSystem() in (1, 2):
+            armed = bool(m.base_mode & 128)
+            story["arms"] += armed and not armed_before[m.get_srcSystem()]
+            armed_before[m.get_srcSystem()] = armed
+            story["modes"].add(m.custom_mode)
+        elif t == "LOCAL_POSITION_NED" and m.get_srcSystem() in (1, 2) and m.get_srcComponent() == 1:
+            story["lpos"] += 1
+            vals = (m.x, m.y, m.z, m.vx, m.vy, m.vz)
+            if not all(math.isfinite(v) for v in vals):
+                story["bad"] += 1
+                continue
+            story["max_speed"] = max(story["max_speed"], math.sqrt(m.vx ** 2 + m.vy ** 2 + m.vz ** 2))
+            story["max_alt"] = max(story["max_alt"], -m.z)
+    print(f"fuzz story: {story}")
+    assert story["lpos"] > 100 and story["bad"] == 0
+    assert story["max_speed"] < 60.0
 
 
-def _watch(gcs, worst) -> None:
-    while (m := gcs.recv_match(blocking=False)) is not None:
+def _watch(mon, worst) -> None:
+    while (m := mon.recv_match(blocking=False)) is not None:
         _watch_msg(m, worst)
+
+
+def _drain(conn) -> None:
+    while conn.recv_match(blocking=False) is not None:
+        pass
 
 
 def _watch_msg(m, worst) -> None:
     t = m.get_type()
     if t == "LOCAL_POSITION_NED":
+        worst["samples"] += 1
         vals = (m.x, m.y, m.z, m.vx, m.vy, m.vz)
         if not all(math.isfinite(v) for v in vals):
             worst["nonfinite"] += 1
