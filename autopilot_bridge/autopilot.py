@@ -465,6 +465,10 @@ class Autopilot:
     def in_guided_mode(self) -> bool:
         return self.flightmode is self.guided
 
+    def is_landing(self) -> bool:
+        """LAND, or RTL's final landing stage (EXTENDED_SYS_STATE LANDING)."""
+        return self.flightmode.is_landing()
+
     # ============================================================================================
     # status texts
     # ============================================================================================
