@@ -33,6 +33,9 @@ def load_samples(data: Path, split: str) -> list[Sample]:
 def evaluate(detector: Detector, samples: list[Sample], iou_threshold: float = 0.5) -> Report:
     rep = Report()
     for s in tqdm(samples, desc="eval", mininterval=5):
+        if s.ambiguous:
+            rep.ambiguous_frames += 1
+            continue
         dets = detector.detect(s.load_rgb())
         boxes = np.array([d.box_px for d in dets]).reshape(-1, 4)
         scores = np.array([d.score for d in dets])
@@ -74,6 +77,8 @@ def format_report(d: dict) -> str:
         lines.append(f"{name:>8} {b['frames']:>7} {b['precision']:>10.4f} {b['recall']:>8.4f} {b['mean_iou']:>9.3f} {sm:>12}")
     neg = d["negatives"]
     lines.append(f"frames without an intruder: {neg['frames']}, false alarms {neg['false_alarms']}")
+    if d.get("ambiguous_frames"):
+        lines.append(f"skipped {d['ambiguous_frames']} unlabelled frames with the intruder in view (< 2 px or hidden)")
     if d.get("smallest_found_px") is not None:
         dist = d.get("smallest_found_distance_m")
         lines.append(f"smallest box found: {d['smallest_found_px']:.1f} px" + (f" at {dist:.1f} m" if dist else ""))

@@ -102,6 +102,7 @@ class Report:
     negatives: Counts = field(default_factory=Counts)  # frames with no intruder labelled
     unknown_distance: Counts = field(default_factory=Counts)
     overall: Counts = field(default_factory=Counts)
+    ambiguous_frames: int = 0  # skipped: intruder in view but unlabelled (too small or hidden)
 
     def add_frame(self, counts: Counts, distance_m: float | None) -> None:
         self.overall.add(counts)
@@ -128,6 +129,7 @@ class Report:
         }
         d["negatives"] = {"frames": self.negatives.frames, "false_alarms": self.negatives.fp}
         d["overall"] = self.overall.to_dict()
+        d["ambiguous_frames"] = self.ambiguous_frames
         if self.unknown_distance.frames:
             d["unknown_distance"] = self.unknown_distance.to_dict()
         sm = self.overall

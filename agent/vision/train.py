@@ -29,8 +29,8 @@ class TrainConfig:
     out: Path = Path("/tmp/chase-detector")
     export: Path | None = None  # also write detector.{onnx,json,pt} here (e.g. agent/weights)
     epochs: int = 30
-    batch: int = 32
-    lr: float = 3e-3
+    batch: int = 16
+    lr: float = 2e-3
     weight_decay: float = 1e-4
     warmup_epochs: float = 1.0
     seed: int = 0
@@ -41,9 +41,12 @@ class TrainConfig:
     # Most of a frame is background: training on crops cuts the cost ~4x. Close (big) intruders and a
     # share of all frames still train on the full frame, for the context and the real image borders.
     crop: tuple[int, int] | None = (160, 128)  # (w, h), multiples of 16; None: full frames only
-    full_frame_p: float = 0.15
-    big_box_px: float = 56.0  # a box wider or taller than this always trains on the full frame
+    full_frame_p: float = 0.08
+    big_box_px: float = 56.0  # an image with a box wider or taller than this...
+    big_full_p: float = 0.35  # ...trains on the full frame this often (a crop cutting it is like the image edge)
     crop_on_target_p: float = 0.75
+    small_box_px: float = 8.0  # far intruders are rare in the renders: images with a box this small...
+    small_repeat: int = 2  # ...appear this many times per epoch
     net: NetConfig = field(default_factory=NetConfig)
     augment: AugmentConfig = field(default_factory=AugmentConfig)
 
@@ -83,12 +86,15 @@ def _crop(img: np.ndarray, boxes: np.ndarray, size: tuple[int, int], rng: np.ran
 def plan_batches(samples: list[Sample], cfg: TrainConfig, epoch: int, size: tuple[int, int]) -> list[tuple[np.ndarray, bool]]:
     """This epoch's batches: (image indices, is_crop), crops and full frames never mixed in one batch."""
     rng = np.random.default_rng([cfg.seed, epoch, 7])
-    order = rng.permutation(len(samples))
+    sizes = np.array([float(np.max(np.maximum(s.boxes_px[:, 2] - s.boxes_px[:, 0], s.boxes_px[:, 3] - s.boxes_px[:, 1])))
+                      if len(s.boxes_px) else 0.0 for s in samples])
+    reps = np.where((sizes > 0) & (sizes < cfg.small_box_px), max(1, cfg.small_repeat), 1)
+    order = rng.permutation(np.repeat(np.arange(len(samples)), reps))
     if cfg.crop is None or tuple(cfg.crop) == size:
         return [(order[b : b + cfg.batch], False) for b in range(0, len(order) - cfg.batch + 1, cfg.batch)]
-    big = np.array([len(s.boxes_px) > 0 and float(np.max(np.maximum(s.boxes_px[:, 2] - s.boxes_px[:, 0],
-                    s.boxes_px[:, 3] - s.boxes_px[:, 1]))) > cfg.big_box_px for s in samples])
-    full = big[order] | (rng.random(len(order)) < cfg.full_frame_p)
+    big = sizes > cfg.big_box_px
+    u = rng.random(len(order))
+    full = (u < cfg.full_frame_p) | (big[order] & (u < cfg.full_frame_p + cfg.big_full_p))
     batches = [(order[full][b : b + cfg.batch], False) for b in range(0, int(full.sum()), cfg.batch)]
     batches += [(order[~full][b : b + cfg.batch], True) for b in range(0, int((~full).sum()), cfg.batch)]
     batches = [b for b in batches if len(b[0]) >= max(2, cfg.batch // 4)]
@@ -96,7 +102,7 @@ def plan_batches(samples: list[Sample], cfg: TrainConfig, epoch: int, size: tupl
 
 
 def make_batch(cache: ImageCache, samples: list[Sample], idx: np.ndarray, cfg: TrainConfig, epoch: int,
-               train: bool, crop: bool = False) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+               train: bool, crop: bool = False, batch_no: int = 0) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
     h, w = cache.images.shape[1:3]
     if crop:
         w, h = cfg.crop
@@ -108,8 +114,8 @@ def make_batch(cache: ImageCache, samples: list[Sample], idx: np.ndarray, cfg: T
     for k, i in enumerate(idx):
         img, boxes = cache.images[i], samples[i].boxes_px
         if train:
-            # one generator per (seed, epoch, image): the run is reproducible whatever the batch order
-            rng = np.random.default_rng([cfg.seed, epoch, int(i)])
+            # one generator per (seed, epoch, batch, slot): reproducible, and a repeated image differs
+            rng = np.random.default_rng([cfg.seed, epoch, batch_no, k, int(i)])
             img, boxes = augment(img, boxes, rng, cfg.augment)
             if crop:
                 img, boxes = _crop(img, boxes, cfg.crop, rng, cfg.crop_on_target_p)
@@ -162,7 +168,10 @@ def train(cfg: TrainConfig) -> dict:
     torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
     cfg.out.mkdir(parents=True, exist_ok=True)
-    train_s, val_s = load_split(cfg.data, "train"), load_split(cfg.data, "val")
+    # frames with the intruder in view but unlabelled (< 2 px, mostly hidden) are neither positives
+    # nor clean negatives: left out of training and scoring
+    train_s = [s for s in load_split(cfg.data, "train") if not s.ambiguous]
+    val_s = [s for s in load_split(cfg.data, "val") if not s.ambiguous]
     if cfg.max_train_images:
         train_s = train_s[: cfg.max_train_images]
     t_load = time.perf_counter()
@@ -188,7 +197,7 @@ def train(cfg: TrainConfig) -> dict:
         bar = tqdm(plan, desc=f"epoch {epoch + 1}/{cfg.epochs}", mininterval=5)
         run_heat = run_box = 0.0
         for b, (idx, is_crop) in enumerate(bar):
-            x, heat, box_t, wgt = make_batch(train_c, train_s, idx, cfg, epoch, train=True, crop=is_crop)
+            x, heat, box_t, wgt = make_batch(train_c, train_s, idx, cfg, epoch, train=True, crop=is_crop, batch_no=b)
             for g in opt.param_groups:
                 g["lr"] = _lr_at(cfg, step, steps)
             out = model(x)

@@ -7,6 +7,7 @@ intruder. The true distance of each labelled intruder comes from the dataset's p
 
 from __future__ import annotations
 
+import csv
 import json
 import logging
 import math
@@ -29,6 +30,15 @@ class Sample:
     width: int
     height: int
     meta: dict = field(default_factory=dict)
+
+    @property
+    def ambiguous(self) -> bool:
+        """No label, yet the intruder is (partly) in view: too small (< 2 px) or mostly hidden by
+        trees/terrain. Neither a positive nor a clean negative, so training and scoring skip it."""
+        if len(self.boxes_px):
+            return False
+        vis = self.meta.get("visible_fraction")
+        return vis is not None and float(vis) > 0.0
 
     def load_rgb(self) -> np.ndarray:
         return read_rgb(self.image_path)
@@ -62,12 +72,21 @@ def parse_label_file(path: Path, width: int, height: int) -> np.ndarray:
 def _metadata(root: Path, split: str) -> dict[str, dict]:
     """Per-image metadata keyed by image stem, from whichever form the dataset carries.
 
-    Accepted: a JSON-lines file (``meta/{split}.jsonl``, ``metadata/{split}.jsonl``, ``{split}.jsonl``,
+    Accepted: ``metadata.csv`` at the root (what ``chase dataset`` writes: ``file``, ``split``,
+    ``labelled``, ``distance_m``, ``visible_fraction``, ...), a JSON-lines file (``meta/{split}.jsonl``, ``metadata/{split}.jsonl``, ``{split}.jsonl``,
     ``metadata.jsonl``) or per-image JSON files (``meta/{split}/{stem}.json``,
     ``metadata/{split}/{stem}.json``). A record names its image by ``image``/``file``/``stem`` (or the
     file name) and carries ``distance_m`` (or ``distance``) and optionally ``in_view``.
     """
     out: dict[str, dict] = {}
+    csv_path = root / "metadata.csv"
+    if csv_path.exists():
+        with csv_path.open(newline="") as f:
+            for rec in csv.DictReader(f):
+                key = Path(rec.get("file") or rec.get("image") or "")
+                if rec.get("split") not in (None, "", split) or not key.stem:
+                    continue
+                out[key.stem] = {k: _number(v) for k, v in rec.items()}
     for name in ("meta", "metadata"):
         d = root / name / split
         if d.is_dir():
@@ -92,6 +111,16 @@ def _metadata(root: Path, split: str) -> dict[str, dict]:
                     continue
                 out.setdefault(key_path.stem, rec)
     return out
+
+
+def _number(v: str | None):
+    if v is None or v == "":
+        return None
+    try:
+        f = float(v)
+    except ValueError:
+        return v
+    return int(f) if f.is_integer() and "." not in v and "e" not in v.lower() else f
 
 
 def _distance_of(rec: dict | None) -> float:

@@ -1,0 +1,96 @@
+"""Detector frames/s at 320x240 on ONE CPU core: OpenCV DNN vs torch, full detect() and parts.
+
+    python bench/bench_detector.py [--weights agent/weights/detector.onnx] [--seconds 3]
+
+Every figure is measured in this run; ratios are to the pre-processing alone (the floor any backend
+pays) and to the unfused eager torch model (the naive way to run it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from agent.vision import centernet_decode  # noqa: E402
+from agent.vision.cnn_detector import DEFAULT_WEIGHTS, CnnDetector, _load_torch  # noqa: E402
+from agent.vision.model import NetConfig, TinyCenterNet  # noqa: E402
+
+
+def rate(fn, frames: list[np.ndarray], seconds: float) -> float:
+    for f in frames[:5]:
+        fn(f)
+    n, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        for f in frames:
+            fn(f)
+        n += len(frames)
+    return n / (time.perf_counter() - t0)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--weights", type=Path, default=DEFAULT_WEIGHTS)
+    ap.add_argument("--seconds", type=float, default=3.0)
+    ap.add_argument("--json", type=Path, default=None)
+    args = ap.parse_args()
+    logging.basicConfig(level=logging.WARNING)
+    cv2.setNumThreads(1)
+    torch.set_num_threads(1)
+    rng = np.random.default_rng(0)
+    frames = [rng.integers(0, 256, (240, 320, 3), dtype=np.uint8) for _ in range(16)]
+
+    cv_det = CnnDetector(args.weights, backend="opencv")
+    th_det = CnnDetector(args.weights, backend="torch")
+    ckpt = torch.load(args.weights.with_suffix(".pt"), map_location="cpu", weights_only=True)
+    eager = TinyCenterNet(NetConfig(**ckpt["net"]))
+    eager.load_state_dict(ckpt["state_dict"])
+    eager.eval()
+    fused = _load_torch(args.weights.with_suffix(".pt"))
+    blob = cv_det.preprocess(frames[0])[0]
+    out = cv_det.raw(frames[0])
+
+    def torch_net(model):
+        def f(_img):
+            with torch.inference_mode():
+                model(torch.from_numpy(blob))
+        return f
+
+    def cv_net(_img):
+        cv_det._net.setInput(blob)
+        cv_det._net.forward()
+
+    rows = {
+        "preprocess only (letterbox + blobFromImage)": rate(cv_det.preprocess, frames, args.seconds),
+        "decode only (peaks + NMS)": rate(lambda _i: centernet_decode.decode(out, 4, cv_det.score_threshold), frames, args.seconds),
+        "network: torch eager (BN unfused)": rate(torch_net(eager), frames, args.seconds),
+        "network: torch, BN folded": rate(torch_net(fused), frames, args.seconds),
+        "network: OpenCV DNN": rate(cv_net, frames, args.seconds),
+        "detect(): torch backend": rate(th_det.detect, frames, args.seconds),
+        "detect(): OpenCV DNN backend (shipped)": rate(cv_det.detect, frames, args.seconds),
+    }
+    base_pre = rows["preprocess only (letterbox + blobFromImage)"]
+    base_eager = rows["network: torch eager (BN unfused)"]
+    import os
+
+    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores (shared machines: figures drop under load)")
+    print(f"detector {args.weights.name}, 320x240, one core (torch threads 1, cv2 threads 1), cv2 {cv2.__version__}, torch {torch.__version__}")
+    print(f"{'what':<46} {'frames/s':>9} {'ms':>7} {'x eager torch':>14} {'share of preprocess rate':>25}")
+    for name, fps in rows.items():
+        print(f"{name:<46} {fps:>9.0f} {1e3 / fps:>7.2f} {fps / base_eager:>14.2f} {fps / base_pre:>25.3f}")
+    if args.json:
+        args.json.write_text(json.dumps({k: round(v, 1) for k, v in rows.items()}, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
