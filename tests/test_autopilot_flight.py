@@ -256,7 +256,6 @@ def test_rtl_climbs_returns_and_lands_at_home() -> None:
     assert not sim.ap.armed and np.linalg.norm(sim.s.position_ned[:2]) < 0.5
 
 
-@pytest.mark.slow
 def test_gcs_failsafe_returns_to_launch_when_enabled() -> None:
     sim = Sim(FS_GCS_ENABLE=1)
     sim.arm_guided()
@@ -265,3 +264,53 @@ def test_gcs_failsafe_returns_to_launch_when_enabled() -> None:
     sim.run(10.0)
     assert sim.ap.mode == ModeNumber.RTL and sim.ap.failsafe_active()
     assert any("GCS Failsafe" in text for _, text in sim.ap.pop_statustexts())
+
+
+def test_body_frame_forward_with_yaw_rate_course_trails_heading() -> None:
+    """A client re-rotating 'forward 2 m/s' by the current yaw at 10 Hz, yaw rate 30 deg/s."""
+    sim = Sim()
+    sim.hover()
+    rates, trail = [], []
+    for k in range(100):
+        y = sim.s.yaw
+        sim.ap.guided.set_velaccel(np.array([2.0 * math.cos(y), 2.0 * math.sin(y), 0.0]), None,
+                                   YawRequest("rate", rate_rads=math.radians(30.0)))
+        sim.run(0.1)
+        if k > 50:
+            v = sim.s.velocity_ned
+            rates.append(math.degrees(sim.s.body_rates[2]))
+            trail.append(math.degrees((math.atan2(v[1], v[0]) - sim.s.yaw + math.pi) % (2 * math.pi) - math.pi))
+    assert float(np.mean(rates)) == pytest.approx(30.0, abs=1.5)
+    assert float(np.mean(trail)) == pytest.approx(-18.0, abs=6.0)  # real: course trails by ~18 deg
+
+
+def test_stabilize_with_throttle_low_idles_even_in_flight_and_mid_stick_hovers() -> None:
+    sim = Sim()
+    sim.hover()
+    sim.ap.set_rc([1500, 1500, 1500, 1500])
+    assert sim.ap.request_mode(ModeNumber.STABILIZE).accepted
+    sim.run(3.0)
+    assert abs(sim.s.velocity_ned[2]) < 0.5 and np.degrees(np.abs(sim.s.euler[:2])).max() < 1.0
+    sim.ap.set_rc([1500, 1500, 1000, 1500])  # the SITL default: stick down
+    sim.run(4.0)
+    assert sim.s.on_ground and sim.ap.armed  # fell: motors at ground idle
+    sim.run(13.0, until=lambda: not sim.ap.armed)
+    assert not sim.ap.armed  # landed at idle: auto-disarm
+
+
+def test_loiter_takeoff_and_hold() -> None:
+    sim = Sim()
+    sim.run(6.0)
+    assert sim.ap.request_mode(ModeNumber.LOITER).accepted and sim.ap.arm().accepted
+    assert sim.ap.user_takeoff(5.0).accepted
+    sim.run(9.0)
+    assert sim.ap.alt_above_home() == pytest.approx(5.0, abs=0.1)
+    assert not sim.ap.takeoff_running and not sim.ap.land_complete
+
+
+def test_battery_low_failsafe_lands_when_configured() -> None:
+    sim = Sim(BATT_LOW_VOLT=12.55, BATT_FS_LOW_ACT=1)
+    sim.hover(alt=4.0)
+    sim.run(11.0)
+    assert sim.ap.failsafe_active() and sim.ap.mode == ModeNumber.LAND
+    assert any(text.startswith("Battery 1 is low") for _, text in sim.ap.pop_statustexts())
