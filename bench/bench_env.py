@@ -20,7 +20,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -32,6 +31,13 @@ from agent.sitl_process import PAPER_MISSION, SitlOptions, SitlProcess  # noqa: 
 log = logging.getLogger("bench_env")
 
 
+class NullDetector:
+    """Finds nothing: isolates the cost of everything around the detector."""
+
+    def detect(self, image):
+        return []
+
+
 def measure(env: ChaseEnv, steps: int, policy) -> dict[str, float]:
     obs, _ = env.reset(seed=1)
     policy.reset()
@@ -39,6 +45,7 @@ def measure(env: ChaseEnv, steps: int, policy) -> dict[str, float]:
     resets = 0
     t_act = 0.0
     t0 = time.perf_counter()
+    c0 = time.process_time()
     while done < steps:
         a0 = time.perf_counter()
         action = policy.act(obs)
@@ -50,7 +57,8 @@ def measure(env: ChaseEnv, steps: int, policy) -> dict[str, float]:
             policy.reset()
             resets += 1
     wall = time.perf_counter() - t0
-    return {"steps": done, "wall_s": wall, "steps_per_s": done / wall, "resets": resets,
+    cpu = time.process_time() - c0
+    return {"steps": done, "wall_s": wall, "agent_cpu_ms": 1000 * cpu / done, "steps_per_s": done / wall, "resets": resets,
             "act_ms": 1000 * t_act / done, "sim_x_realtime": done * env.config.control_period_s / wall}
 
 
@@ -62,6 +70,9 @@ def main() -> int:
     p.add_argument("--instance", type=int, default=None, help="SITL instance (default random 30..90)")
     p.add_argument("--fake", action="store_true", help="kinematic peer instead of the SITL (agent overhead)")
     p.add_argument("--control-period", type=float, default=0.1)
+    p.add_argument("--detector", default=None,
+                   help="vision: weights (default: the shipped detector); 'none' = no detector pass "
+                        "(render + JPEG + MAVLink + decode + filter only)")
     args = p.parse_args()
     logging.basicConfig(level=logging.WARNING)
     cfg = EnvConfig(source=args.source, control_period_s=args.control_period, reward=RewardConfig(max_steps=750))
@@ -84,7 +95,9 @@ def main() -> int:
                                        mission=str(PAPER_MISSION), state_dir=Path(f"/tmp/bench-env-I{inst}"),
                                        log_path=Path(f"/tmp/bench-env-I{inst}/sitl.log")))
         cfg.url = sitl.url
-    env = ChaseEnv(cfg)
+    detector = NullDetector() if args.detector == "none" else None
+    cfg.detector_weights = None if args.detector in (None, "none") else args.detector
+    env = ChaseEnv(cfg, detector=detector)
     try:
         if sitl is not None:
             sitl.start()
@@ -98,9 +111,13 @@ def main() -> int:
             sim.terminate()
             sim.wait(5)
     peer = "fake kinematic peer" if args.fake else "chase sitl --lockstep"
+    if args.source == "vision":
+        st = env.source.receiver.stats
+        peer += f", detector {args.detector or 'shipped'}, {st.completed} frames ({st.lost} lost)"
     print(f"{args.source:8s} via {peer}: {r['steps']} steps in {r['wall_s']:.2f} s = {r['steps_per_s']:.0f} steps/s "
           f"({r['sim_x_realtime']:.0f}x real time at {args.control_period * 1000:.0f} ms/step, "
-          f"policy {r['act_ms']:.2f} ms/step, {r['resets']} resets)")
+          f"agent process CPU {r['agent_cpu_ms']:.2f} ms/step of which policy {r['act_ms']:.2f}, "
+          f"{r['resets']} resets)")
     return 0
 
 
