@@ -196,7 +196,7 @@ def _tuple(a: Any) -> tuple[float, ...] | None:
     return None if a is None else tuple(float(v) for v in a)
 
 
-def run_replay(prep: PreparedReplay, policy: Any, trained_scale: Any = None, *, position: int | None = None) -> ReplayResult:
+def run_replay(prep: PreparedReplay, policy: Any, trained_scale: Any = None) -> ReplayResult:
     """Fly one prepared replay and write its run folder."""
     from tqdm import tqdm
 
@@ -218,7 +218,7 @@ def run_replay(prep: PreparedReplay, policy: Any, trained_scale: Any = None, *, 
     frames_seen = 0
     agent_tlog = None
     bar = tqdm(total=prep.steps, unit="step", desc=prep.mission.name, disable=not cfg.progress,
-               dynamic_ncols=True, leave=position is None, position=position)
+               dynamic_ncols=True)
     steplog = StepLog(run_dir / STEPS_CSV)
     try:
         with open_env(_env_args(prep), run_dir, env_cfg) as env:

@@ -343,3 +343,14 @@ def test_replay_all_checks_every_mission_first(tmp_path: Path, monkeypatch: pyte
     with pytest.raises(BadInput, match="no such mission"):
         replay.run_all(ReplayConfig(policy="pid", out=tmp_path / "all"), names=["zigzag", "nope"])
     assert not (tmp_path / "all").exists()
+
+
+def test_command_line_exit_status_and_message(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-m", "chase", "replay", "no_such_mission", "--policy", "pid"],
+                          capture_output=True, text=True, timeout=120, cwd=tmp_path,
+                          env={**__import__("os").environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])})
+    assert proc.returncode == 2 and "no such mission file or library mission" in proc.stderr
+    assert not (tmp_path / "runs").exists()
