@@ -228,3 +228,18 @@ def test_battery_telemetry_drains_slowly() -> None:
     assert b.ap.battery_remaining() == 99 or b.ap.battery_remaining() == 100
     assert 30 < b.ap.throttle_pct() < 70
     assert not b.ap.failsafe_active()
+
+
+def test_crash_check_disarms_after_2_s_of_large_error_without_motion() -> None:
+    b = Bench()
+    b.ap.place((0.0, 0.0, -10.0), 0.0, airborne=True)
+    b.run(0.5)
+    ap = b.ap
+    ap.nav.cos_tilt = math.cos(math.radians(60.0))  # lying on its side ...
+    ap.att.angle_error = math.radians(50.0)  # ... far from the level target
+    for _ in range(19):
+        ap.failsafe._crash_check(0.1)
+    assert ap.armed
+    ap.failsafe._crash_check(0.1)
+    assert not ap.armed
+    assert any(text.startswith("Crash: Disarming") for _, text in ap.pop_statustexts())

@@ -47,11 +47,22 @@ def test_rate_loop_is_the_same_algorithm_as_pid() -> None:
         assert got == pytest.approx(want, abs=1e-9)
 
 
-def _unlimited() -> Motors:
-    m = Motors(MotorConfig())
-    m.force_unlimited()
-    m.throttle_hover = 0.5
-    return m
+class _Mixer:
+    """Motors at full authority; ``_mix`` returns the four thrust demands of one output step."""
+
+    def __init__(self) -> None:
+        self.m = Motors(MotorConfig())
+        self.m.force_unlimited()
+        self.m.throttle_hover = 0.5
+        self.limit = self.m.limit
+
+    def _mix(self, roll: float, pitch: float, yaw: float, throttle: float) -> tuple[float, ...]:
+        self.m.output(roll, pitch, yaw, throttle, 0.0025)
+        return tuple(self.m.thrust)
+
+
+def _unlimited() -> _Mixer:
+    return _Mixer()
 
 
 def test_mixer_signs_follow_arducopter_quad_x() -> None:

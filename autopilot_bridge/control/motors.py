@@ -166,35 +166,7 @@ class Motors:
             t = self.thrust
             t[0] = t[1] = t[2] = t[3] = 0.0
             return out
-        t0, t1, t2, t3 = self._mix(roll, pitch, yaw, throttle)
-        # thrust_to_actuator, inlined: 4 motors per physics step
-        e, lo, span, ca, cb, cc, cinv = self._curve
-        sqrt = math.sqrt
-        if e == 0.0:
-            out[0] = lo + span * (0.0 if t0 < 0.0 else 1.0 if t0 > 1.0 else t0)
-            out[1] = lo + span * (0.0 if t1 < 0.0 else 1.0 if t1 > 1.0 else t1)
-            out[2] = lo + span * (0.0 if t2 < 0.0 else 1.0 if t2 > 1.0 else t2)
-            out[3] = lo + span * (0.0 if t3 < 0.0 else 1.0 if t3 > 1.0 else t3)
-        else:
-            out[0] = lo + span * (ca + sqrt(cb + cc * (0.0 if t0 < 0.0 else 1.0 if t0 > 1.0 else t0))) * cinv
-            out[1] = lo + span * (ca + sqrt(cb + cc * (0.0 if t1 < 0.0 else 1.0 if t1 > 1.0 else t1))) * cinv
-            out[2] = lo + span * (ca + sqrt(cb + cc * (0.0 if t2 < 0.0 else 1.0 if t2 > 1.0 else t2))) * cinv
-            out[3] = lo + span * (ca + sqrt(cb + cc * (0.0 if t3 < 0.0 else 1.0 if t3 > 1.0 else t3))) * cinv
-        return out
-
-    @property
-    def cfg(self) -> MotorConfig:
-        return self._cfg
-
-    @cfg.setter
-    def cfg(self, config: MotorConfig) -> None:
-        self._cfg = config
-        e = config.thrust_expo
-        self._curve = (e, config.spin_min, config.spin_max - config.spin_min, e - 1.0,
-                       (1.0 - e) * (1.0 - e), 4.0 * e, 0.5 / e if e != 0.0 else 0.0)
-
-    def _mix(self, roll: float, pitch: float, yaw: float,
-             throttle: float) -> tuple[float, float, float, float]:
+        # --- mixing (output_armed_stabilizing), one block: this runs every physics step ---
         lim = self.limit
         lim.roll = lim.pitch = lim.yaw = lim.throttle_lower = lim.throttle_upper = False
         thr_max = self._throttle_thrust_max
@@ -275,4 +247,29 @@ class Motors:
         t[1] = m1 = base + scale * t1
         t[2] = m2 = base + scale * t2
         t[3] = m3 = base + scale * t3
-        return m0, m1, m2, m3
+        t0, t1, t2, t3 = m0, m1, m2, m3
+        # thrust_to_actuator, inlined: 4 motors per physics step
+        e, lo, span, ca, cb, cc, cinv = self._curve
+        sqrt = math.sqrt
+        if e == 0.0:
+            out[0] = lo + span * (0.0 if t0 < 0.0 else 1.0 if t0 > 1.0 else t0)
+            out[1] = lo + span * (0.0 if t1 < 0.0 else 1.0 if t1 > 1.0 else t1)
+            out[2] = lo + span * (0.0 if t2 < 0.0 else 1.0 if t2 > 1.0 else t2)
+            out[3] = lo + span * (0.0 if t3 < 0.0 else 1.0 if t3 > 1.0 else t3)
+        else:
+            out[0] = lo + span * (ca + sqrt(cb + cc * (0.0 if t0 < 0.0 else 1.0 if t0 > 1.0 else t0))) * cinv
+            out[1] = lo + span * (ca + sqrt(cb + cc * (0.0 if t1 < 0.0 else 1.0 if t1 > 1.0 else t1))) * cinv
+            out[2] = lo + span * (ca + sqrt(cb + cc * (0.0 if t2 < 0.0 else 1.0 if t2 > 1.0 else t2))) * cinv
+            out[3] = lo + span * (ca + sqrt(cb + cc * (0.0 if t3 < 0.0 else 1.0 if t3 > 1.0 else t3))) * cinv
+        return out
+
+    @property
+    def cfg(self) -> MotorConfig:
+        return self._cfg
+
+    @cfg.setter
+    def cfg(self, config: MotorConfig) -> None:
+        self._cfg = config
+        e = config.thrust_expo
+        self._curve = (e, config.spin_min, config.spin_max - config.spin_min, e - 1.0,
+                       (1.0 - e) * (1.0 - e), 4.0 * e, 0.5 / e if e != 0.0 else 0.0)
