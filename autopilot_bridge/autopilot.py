@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import logging
 import math
+import weakref
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -134,7 +135,15 @@ class Autopilot:
         self._texts: list[tuple[int, str]] = []
         self._params_dirty = False
         self._cache_params()
-        params.on_change(self._on_param_change)
+        # a weak reference: a store outlives the autopilots of many episodes and must not keep
+        # them (and their JSBSim executives) alive
+        ref = weakref.ref(self)
+
+        def _on_change(name: str, value: float) -> None:
+            ap = ref()
+            if ap is not None:
+                ap._params_dirty = True
+        params.on_change(_on_change)
         self._tick = 0
         self._house_tick = 0
         self._throttle_mix = params["ATC_THR_MIX_MIN"]
@@ -321,9 +330,6 @@ class Autopilot:
     # ============================================================================================
     # parameters
     # ============================================================================================
-    def _on_param_change(self, name: str, value: float) -> None:
-        self._params_dirty = True
-
     def _cache_params(self) -> None:
         """Per-tick parameters as attributes (a dict lookup each tick is measurable here)."""
         p = self.params
@@ -450,9 +456,8 @@ class Autopilot:
         vn, ve, vu = g.vel_target
         an, ae, au = g.acc_target
         sub = g.submode
-        if sub is SubMode.TAKEOFF:
-            pos = (self.nav.pn if not math.isfinite(self.pos.pos_n) else self.pos.pos_n,
-                   self.pos.pos_e, -g.takeoff.complete_alt)
+        if sub is SubMode.TAKEOFF:  # the climb's end point above where the trajectory is
+            pos = (self.pos.pos_n, self.pos.pos_e, -g.takeoff.complete_alt)
             return PositionTarget(_TM_VEL | _TM_ACC | _TM_YAW, pos, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
         if sub is SubMode.POS:
             return PositionTarget(_TM_VEL | _TM_ACC | _TM_YAW, (pn, pe, -pu), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))

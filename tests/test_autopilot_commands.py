@@ -243,3 +243,16 @@ def test_crash_check_disarms_after_2_s_of_large_error_without_motion() -> None:
     ap.failsafe._crash_check(0.1)
     assert not ap.armed
     assert any(text.startswith("Crash: Disarming") for _, text in ap.pop_statustexts())
+
+
+def test_autopilots_of_old_episodes_are_not_kept_alive_by_the_store() -> None:
+    import gc
+    import weakref
+
+    params = ParameterStore()
+    ap = Autopilot(Multirotor(), params, CMAC, "old")
+    ref = weakref.ref(ap)
+    del ap
+    gc.collect()
+    assert ref() is None
+    params.set("WPNAV_SPEED", 500, persist=False)  # a dead listener is harmless

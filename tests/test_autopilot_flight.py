@@ -314,3 +314,11 @@ def test_battery_low_failsafe_lands_when_configured() -> None:
     sim.run(11.0)
     assert sim.ap.failsafe_active() and sim.ap.mode == ModeNumber.LAND
     assert any(text.startswith("Battery 1 is low") for _, text in sim.ap.pop_statustexts())
+
+
+def test_velocity_targets_are_not_clipped_to_wpnav_speed() -> None:
+    sim = Sim(WPNAV_SPEED=500)
+    sim.hover(alt=20.0)
+    sim.send_vel((8.0, 0.0, 0.0), 8.0)
+    assert sim.speed() == pytest.approx(8.0, abs=0.2)  # WPNAV_SPEED 5 m/s limits positions only
+    assert math.degrees(abs(sim.s.euler[1])) < 30.0 + 1.0  # ANGLE_MAX

@@ -52,7 +52,7 @@ class ModeRTL(Mode):
     def init(self, ignore_checks: bool) -> str | None:
         ap = self.ap
         if not ignore_checks and not ap.home_set:
-            return "requires position"
+            return "init failed"  # ModeRTL::init refuses without home
         ap.apply_pos_config()
         self.init_pos_controllers()
         s = ap.nav
