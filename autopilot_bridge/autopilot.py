@@ -29,7 +29,6 @@ import numpy as np
 
 from autopilot_bridge.arming import (
     ACCEPTED,
-    MAV_RESULT_ACCEPTED,
     MAV_RESULT_DENIED,
     MAV_RESULT_FAILED,
     SEVERITY_INFO,

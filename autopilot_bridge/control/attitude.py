@@ -51,14 +51,6 @@ class AttitudeConfig:
         return self.slew_yaw
 
 
-def euler_to_quat(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
-    cr, sr = math.cos(roll * 0.5), math.sin(roll * 0.5)
-    cp, sp = math.cos(pitch * 0.5), math.sin(pitch * 0.5)
-    cy, sy = math.cos(yaw * 0.5), math.sin(yaw * 0.5)
-    return (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
-            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
-
-
 def _rp_accel(accel_max: float) -> float:
     """Deceleration the angle sqrt controller may plan with: half the limit, clamped."""
     return max(ACCEL_RP_CONTROLLER_MIN, min(ACCEL_RP_CONTROLLER_MAX, accel_max * 0.5))

@@ -154,12 +154,6 @@ class PosControl:
         self._acc_z.integrator = throttle_in - self.throttle_hover
         self.throttle = throttle_in
 
-    def relax_z(self, throttle_setting: float) -> None:
-        """Let the throttle decay to ``throttle_setting`` (relax_z_controller, used on the ground)."""
-        self._acc_z.reset_filter()
-        self._acc_z.integrator = throttle_setting - self.throttle_hover
-        self.throttle = throttle_setting
-
     def soften_xy_for_landing(self) -> None:
         """Shrink the horizontal integrators on touchdown (soften_for_landing_xy)."""
         self._vel_n.integrator *= 0.5

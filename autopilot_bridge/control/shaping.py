@@ -214,8 +214,3 @@ def wrap_pi(angle: float) -> float:
     if -math.pi <= angle < math.pi:
         return angle
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
-
-
-def stopping_distance(speed: float, p: float, accel_max: float) -> float:
-    """Distance the shaped trajectory needs to stop from ``speed`` (AC_PosControl stopping point)."""
-    return abs(inv_sqrt_controller(speed, p, accel_max))
