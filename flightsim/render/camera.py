@@ -45,6 +45,11 @@ class CameraConfig:
             raise ValueError("camera mount offset and pitch must be finite")
 
     @property
+    def period_s(self) -> float:
+        """Simulated seconds between frames."""
+        return 1.0 / self.fps
+
+    @property
     def fx(self) -> float:
         return (self.width / 2.0) / math.tan(math.radians(self.hfov_deg) / 2.0)
 
