@@ -3,14 +3,16 @@
 ``Autopilot.update(now_s)`` runs once per physics step and returns the four motor commands:
 
 - every step (400 Hz): body-rate PIDs -> motor mixer (spool states, saturation, thrust curve);
-- every ``outer_div`` steps (100 Hz by default, ``OUTER_HZ``): estimator snapshot, flight mode
+- every ``outer_div`` steps (50 Hz by default, ``OUTER_HZ``): estimator snapshot, flight mode
   (position controller + input shaping), attitude controller, throttle mix, land detector, hover
   learning, auto-disarm; failsafes, battery and the pre-arm report at 10 Hz.
 
-Why 100 Hz outside the rate loop: the Python budget is ~10 us per vehicle step for 50x real time
-with two vehicles. ArduCopter runs these loops at 400 Hz too, but every outer-loop bandwidth here is
-below 5 Hz (angle P 4.5 /s, position 1 /s, velocity 2 /s), so a 10 ms update adds < 2 deg of phase;
-``tests/test_autopilot_flight.py`` holds the flight figures at this rate.
+Why 50 Hz outside the rate loop: the Python budget is ~10 us per vehicle step for 50x real time with
+two vehicles. ArduCopter runs these loops at 400 Hz, but every outer-loop bandwidth here is below
+5 rad/s (angle P 4.5, position P 1, velocity P 2), so a 20 ms update adds a few degrees of phase.
+Measured on the JSBSim Iris, 100 Hz -> 50 Hz -> 25 Hz: takeoff to 9.5 m 8.31 / 8.31 / 8.32 s,
+0 -> 2 m/s to 90 % 1.27 / 1.29 / 1.36 s, GUID_TIMEOUT stop 1.36 / 1.37 / 1.39 s, 90 deg yaw step peak
+97.2 / 97.4 deg; the flight tests (tests/test_autopilot_flight.py) run at the default.
 
 Times are the world's simulated seconds. The world may restart its clock (a reset): a time that goes
 backwards re-bases every timer. The local frame is NED about ``home`` as given (the EKF origin); the
