@@ -55,6 +55,20 @@ def env_config_from_args(args: argparse.Namespace, url: str) -> EnvConfig:
     )
 
 
+def detector_problem(args: argparse.Namespace) -> str | None:
+    """Why ``--source vision`` cannot run (no detector weights), before any simulator starts."""
+    if args.source != "vision":
+        return None
+    from agent.vision.cnn_detector import DEFAULT_WEIGHTS
+
+    path = Path(args.detector) if args.detector else DEFAULT_WEIGHTS
+    if path.suffix == ".pt":
+        path = path.with_suffix(".onnx")
+    if not path.exists():
+        return f"--source vision needs detector weights: {path} not found (train one with `chase detector`)"
+    return None
+
+
 @contextlib.contextmanager
 def open_env(args: argparse.Namespace, run_dir: Path | None = None, config: EnvConfig | None = None) -> Iterator[ChaseEnv]:
     """The environment for a run: connected to ``--connect`` or to a SITL started for it."""

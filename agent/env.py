@@ -112,6 +112,7 @@ class ChaseEnv(gym.Env):
         self.source = make_source(cfg, detector)
         self._connected = False
         self._obs: np.ndarray | None = None
+        self._pending_step = False
         self._next_tick = 0.0
         self.episode_seed: int | None = None
         self.sitl: Any = None  # the SITL child process when one was started for this env
@@ -138,6 +139,10 @@ class ChaseEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
         super().reset(seed=seed)
         self.connect()
+        if self._pending_step:  # a step begun and never collected: collect it, then start afresh
+            self._pending_step = False
+            if self.config.lockstep:
+                self.vehicle.finish_advance()
         options = options or {}
         cfg, v = self.config, self.vehicle
         if "sim_seed" in options:
@@ -165,16 +170,32 @@ class ChaseEnv(gym.Env):
         return self._obs, self._info(box, self.distance_m(), None)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
+        self.step_async(action)
+        return self.step_wait()
+
+    def step_async(self, action: np.ndarray) -> None:
+        """Send the action (and, in lockstep, the span's CMD_ADVANCE) without waiting: the caller may
+        work (a DDPG update) while the simulator runs; ``step_wait`` returns what ``step`` would."""
         if self._obs is None:
             raise RuntimeError("call reset() before step()")
-        a = clip_action(action)
-        cmd = scale_action(a, self.config.action_scale)
-        v = self.vehicle
+        if self._pending_step:
+            raise RuntimeError("step_async() twice without step_wait()")
+        cmd = scale_action(clip_action(action), self.config.action_scale)
         setpoint = (cmd.forward_mps, cmd.right_mps, cmd.down_mps, cmd.yaw_rate_rads)
         if self.config.lockstep:
-            v.advance(self._period_ms, setpoint=setpoint)
+            self.vehicle.begin_advance(self._period_ms, setpoint=setpoint)
         else:
-            v.send_velocity_body(*setpoint)
+            self.vehicle.send_velocity_body(*setpoint)
+        self._pending_step = True
+
+    def step_wait(self) -> tuple[np.ndarray, float, bool, bool, dict]:
+        if not self._pending_step:
+            raise RuntimeError("step_wait() without step_async()")
+        self._pending_step = False
+        v = self.vehicle
+        if self.config.lockstep:
+            v.finish_advance()
+        else:
             self._wait_one_period()
         t = v.telemetry
         box = self.source.box()

@@ -33,7 +33,7 @@ import numpy as np
 
 from agent import mavlink_numbers as wc
 from agent.action import ActionScale
-from agent.config import add_env_arguments, env_config_from_args, open_env
+from agent.config import add_env_arguments, detector_problem, env_config_from_args, open_env
 from agent.logging_utils import (ENDURANCE_STEPS_CSV, EVAL_COLUMNS, EVAL_CSV, EVAL_STEPS_CSV, STEP_COLUMNS,
                                  CsvLogger)
 
@@ -205,6 +205,10 @@ def run(args: argparse.Namespace) -> int:
     started = time.monotonic()
     results: list[EpisodeResult] = []
     eval_log = step_log = None
+    problem = detector_problem(args)
+    if problem:
+        log.error("%s", problem)
+        return 2
     with open_env(args, out, cfg) as env:
         try:
             if out is not None or endurance:

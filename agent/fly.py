@@ -138,8 +138,12 @@ def run(args: argparse.Namespace) -> int:
         else:
             from agent.vision.cnn_detector import CnnDetector
 
-            source = VisionSource(CnnDetector(args.detector), camera_sysid=camera_sysid or 1,
-                                  camera_compid=args.camera_compid)
+            try:
+                detector = CnnDetector(args.detector)
+            except (FileNotFoundError, ValueError) as exc:
+                log.error("refusing to fly: no detector for --source vision: %s", exc)
+                return EXIT_REFUSED
+            source = VisionSource(detector, camera_sysid=camera_sysid or 1, camera_compid=args.camera_compid)
         try:
             if camera_sysid is None and args.sysid is not None:
                 _retarget_camera(source, args.sysid)

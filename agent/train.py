@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from agent import mavlink_numbers as wc
-from agent.config import add_env_arguments, env_config_from_args, open_env
+from agent.config import add_env_arguments, detector_problem, env_config_from_args, open_env
 from agent.logging_utils import TRAIN_COLUMNS, TRAIN_CSV, CsvLogger
 
 log = logging.getLogger(__name__)
@@ -103,6 +103,10 @@ def _make_agent(args: argparse.Namespace, run_dir: Path) -> Any:
 
 
 def run(args: argparse.Namespace) -> int:
+    problem = detector_problem(args)
+    if problem:
+        log.error("%s", problem)
+        return 2
     run_dir: Path = args.out
     run_dir.mkdir(parents=True, exist_ok=True)
     agent = _make_agent(args, run_dir)
@@ -167,9 +171,10 @@ def train_episode(env: Any, agent: Any, sim_seed: int) -> dict[str, Any]:
     info: dict[str, Any] = {}
     while not (terminated or truncated):
         action = agent.act(obs, explore=True)
-        next_obs, reward, terminated, truncated, info = env.step(action)
+        env.step_async(action)
+        metrics = agent.train_step()  # learns while the simulator flies the step (two processes, two cores)
+        next_obs, reward, terminated, truncated, info = env.step_wait()
         agent.observe(obs, action, reward, next_obs, terminated)
-        metrics = agent.train_step()
         if metrics:
             for k in losses:
                 losses[k].append(metrics[k])

@@ -236,6 +236,7 @@ class MavlinkVehicle:
         self._acks: deque = deque(maxlen=64)
         self._last_agent_heartbeat = -math.inf
         self._collect: list[Any] | None = None
+        self._advancing: tuple[int, int] | None = None  # (sysid, ms) of a span begun, not finished
         self.messages_received = 0
 
     # -- plumbing ---------------------------------------------------------------------------------
@@ -635,17 +636,32 @@ class MavlinkVehicle:
         ``setpoint`` (forward, right, down, yaw rate), if given, goes out in the same datagram just
         before the command, so it applies to the whole span.
         """
+        self.begin_advance(ms, setpoint)
+        return self.finish_advance()
+
+    def begin_advance(self, ms: int, setpoint: tuple[float, float, float, float] | None = None) -> None:
+        """The sending half of ``advance``: the simulator works while the caller does something else
+        (a learning update), then ``finish_advance`` collects the span's messages and its ack."""
         ms = int(ms)
         if not 1 <= ms <= wc.MAX_ADVANCE_MS:
             raise ValueError(f"advance span must be 1..{wc.MAX_ADVANCE_MS} ms, got {ms}")
+        if self._advancing is not None:
+            raise VehicleError("a lockstep span is already in flight: finish_advance() first")
         sysid = self.sysid or self.config.sysid or wc.CHASER_SYSID
+        self._acks.clear()
+        with self.corked():
+            if setpoint is not None:
+                self.send_velocity_body(*setpoint)
+            self.mav.command_long_send(sysid, wc.WORLD_CONTROL_COMPID, wc.CMD_ADVANCE, 0, ms, 0, 0, 0, 0, 0, 0)
+        self._advancing = (sysid, ms)
+
+    def finish_advance(self) -> list[Any]:
+        if self._advancing is None:
+            raise VehicleError("no lockstep span in flight: begin_advance() first")
+        sysid, ms = self._advancing
+        self._advancing = None
         self._collect = collected = []
         try:
-            self._acks.clear()
-            with self.corked():
-                if setpoint is not None:
-                    self.send_velocity_body(*setpoint)
-                self.mav.command_long_send(sysid, wc.WORLD_CONTROL_COMPID, wc.CMD_ADVANCE, 0, ms, 0, 0, 0, 0, 0, 0)
             deadline = time.monotonic() + self.config.advance_timeout_s
             ack = self._wait_ack(wc.CMD_ADVANCE, sysid, wc.WORLD_CONTROL_COMPID, deadline)
         finally:

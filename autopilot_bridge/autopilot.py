@@ -650,7 +650,6 @@ class Autopilot:
         self.rate.reset()
         self.att.reset(n.roll, n.pitch, n.yaw)
         self.pos_active_until = -math.inf
-        self._pending_reboot = reboot
         if reboot:
             self.home_set = False
             self.estimator.reboot(self.now)

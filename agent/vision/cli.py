@@ -23,6 +23,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--threads", type=int, default=1, help="torch threads (1: on a busy 2-core machine 2 threads ran ~9x slower)")
     t.add_argument("--max-train-images", type=int, default=None)
+    t.add_argument("--init", type=Path, default=None, help="start from a .pt checkpoint (fine-tune) instead of scratch")
     t.add_argument("--crop", default="160x128", help="train on WxH crops (plus some full frames); 'none': full frames")
     t.add_argument("--full-frame-p", type=float, default=0.08, help="share of images trained on the full frame")
 
@@ -52,7 +53,7 @@ def _train(args: argparse.Namespace) -> int:
         raise SystemExit(f"--crop must be WxH with multiples of 16, got {args.crop}")
     cfg = TrainConfig(data=args.data, out=args.out, export=args.export, epochs=args.epochs, batch=args.batch,
                       lr=args.lr, seed=args.seed, threads=args.threads, max_train_images=args.max_train_images,
-                      crop=crop, full_frame_p=args.full_frame_p)
+                      crop=crop, full_frame_p=args.full_frame_p, init=args.init)
     summary = train(cfg)
     print(json.dumps({k: summary[k] for k in ("best_epoch", "train_wall_s", "tuned_threshold")}, indent=2))
     return 0

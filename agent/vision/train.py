@@ -37,6 +37,7 @@ class TrainConfig:
     threads: int = 1  # measured: 2 threads on 2 shared cores run ~9x slower (OpenMP spin-waits)
     box_weight: float = 2.0
     max_train_images: int | None = None
+    init: Path | None = None  # start from these weights (a .pt from an earlier run) instead of scratch
     score_threshold: float = 0.3  # used for per-epoch metrics; the exported one is tuned on val
     # Most of a frame is background: training on crops cuts the cost ~4x. Close (big) intruders and a
     # share of all frames still train on the full frame, for the context and the real image borders.
@@ -181,6 +182,10 @@ def train(cfg: TrainConfig) -> dict:
         raise ValueError(f"image size {w}x{h} must be a multiple of 16 for the stride-16 path")
     log.info("cached %d train + %d val images %dx%d in %.1fs", len(train_s), len(val_s), w, h, time.perf_counter() - t_load)
     model = TinyCenterNet(cfg.net).to(memory_format=torch.channels_last)
+    if cfg.init is not None:
+        ckpt = torch.load(cfg.init, map_location="cpu", weights_only=True)
+        model.load_state_dict(ckpt["state_dict"])
+        log.info("initialised from %s", cfg.init)
     log.info("TinyCenterNet %s: %d parameters", cfg.net, count_parameters(model))
     decay = [p for n, p in model.named_parameters() if p.ndim > 1]
     no_decay = [p for n, p in model.named_parameters() if p.ndim <= 1]
