@@ -1,0 +1,73 @@
+"""The shipped detector: loads from the package without a download, and finds the intruder in frames
+rendered from scene seeds never used in training (the rendering test is marked slow)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from agent.vision.boxes import iou
+from agent.vision.cnn_detector import DEFAULT_WEIGHTS, CnnDetector
+from agent.vision.types import Detector
+
+HELD_OUT_SEEDS = (910_001, 910_002, 910_003)  # the shipped weights were trained on dataset seed 1
+
+
+def test_shipped_weights_are_in_the_package_and_small() -> None:
+    for suffix in (".onnx", ".json", ".pt"):
+        path = DEFAULT_WEIGHTS.with_suffix(suffix)
+        assert path.exists(), f"{path} missing: run `chase detector train ... --export agent/weights`"
+        assert path.stat().st_size < 5_000_000
+    info = json.loads(DEFAULT_WEIGHTS.with_suffix(".json").read_text())
+    assert (info["width"], info["height"]) == (320, 240)
+    assert 0.0 < info["score_threshold"] < 1.0
+
+
+@pytest.mark.parametrize("backend", ["opencv", "torch"])
+def test_shipped_detector_loads_and_ignores_a_blank_sky(backend: str) -> None:
+    det = CnnDetector(backend=backend)
+    assert isinstance(det, Detector)
+    sky = np.zeros((240, 320, 3), np.uint8)
+    sky[:] = (150, 190, 235)
+    assert det.detect(sky) == []
+
+
+@pytest.mark.slow
+def test_shipped_detector_finds_the_intruder_in_held_out_renders() -> None:
+    from flightsim.render.renderer import ChaseRenderer
+    from flightsim.render.scene import SceneConfig
+    from flightsim.render.views import ViewConfig, intruder_at_pixel, intruder_attitude, sample_chaser
+
+    det = CnnDetector()
+    renderer = ChaseRenderer(SceneConfig(seed=HELD_OUT_SEEDS[0]))
+    cam = renderer.camera
+    found, tried = 0, 0
+    misses = []
+    for seed in HELD_OUT_SEEDS:
+        renderer.set_scene(seed)
+        rng = np.random.default_rng(seed)
+        while tried < 12 * (HELD_OUT_SEEDS.index(seed) + 1):
+            chaser = sample_chaser(rng, renderer.scene, ViewConfig())
+            distance = float(math.exp(rng.uniform(math.log(2.0), math.log(15.0))))
+            u, v = rng.uniform(0.1, 0.9) * cam.width, rng.uniform(0.1, 0.9) * cam.height
+            intruder = intruder_at_pixel(cam, chaser, u, v, distance, intruder_attitude(rng))
+            n, e, d = intruder.position_ned
+            if d > renderer.terrain_height(n, e) - 0.5:
+                continue  # underground: not a view anyone gets
+            if renderer.occluded_fraction(chaser, intruder, 0.0) > 0.2:
+                continue  # behind a tree: nothing to find
+            frame = renderer.render(chaser, intruder, 0.0)
+            if not frame.truth.in_view:
+                continue
+            tried += 1
+            dets = det.detect(frame.rgb)
+            best = max((iou(dd.box_px, frame.truth.box_px) for dd in dets), default=0.0)
+            if best >= 0.5:
+                found += 1
+            else:
+                misses.append((seed, round(distance, 1), frame.truth.box_px, [dd.box_px for dd in dets]))
+    assert tried == 36
+    assert found >= 34, f"found {found}/{tried}; misses: {misses}"
