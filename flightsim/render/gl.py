@@ -103,7 +103,23 @@ class FastOffscreenRenderer(pyrender.OffscreenRenderer):
         """Render: (H, W, 3) uint8 colour and, when depth=True, the (H, W) float32 depth buffer as
         stored (window z in 0..1, 1 = nothing drawn; see ``linear_depth``)."""
         self._renderer.read_depth = depth
-        return self.render(scene, flags, seg_node_map=seg_node_map)
+        try:
+            return self.render(scene, flags, seg_node_map=seg_node_map)
+        finally:
+            self._release()
+
+    def _release(self) -> None:
+        """Un-bind the context from this thread (pyrender's EGL make_uncurrent is a no-op).
+
+        render() makes the context current on entry; releasing it afterwards lets the one shared
+        context be used from whichever thread renders next (a SITL thread in tests, then the main
+        thread), which EGL otherwise refuses with EGL_BAD_ACCESS."""
+        platform = getattr(self, "_platform", None)
+        display = getattr(platform, "_egl_display", None)
+        if display is not None:
+            from OpenGL.EGL import EGL_NO_CONTEXT, EGL_NO_SURFACE, eglMakeCurrent
+
+            eglMakeCurrent(display, EGL_NO_SURFACE, EGL_NO_SURFACE, EGL_NO_CONTEXT)
 
 
 _SHARED: FastOffscreenRenderer | None = None
