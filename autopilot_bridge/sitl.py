@@ -337,6 +337,10 @@ class Sitl:
             ep.poll(pacer.wait_s(self.world.time_s))
 
     def close(self) -> None:
+        for link in self.endpoint.links.links:
+            log.info("link %s: %s", link.name, link.stats)
+        log.info("endpoint: %s; %d physics steps, sim time %.1f s", self.endpoint.stats, self.steps_run,
+                 self.world.time_s)
         for store in self.params.values():
             try:
                 store.save()

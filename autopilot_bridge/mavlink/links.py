@@ -13,6 +13,7 @@ import errno
 import logging
 import selectors
 import socket
+import time
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -20,9 +21,11 @@ from autopilot_bridge.mavlink.dialect import MAVLink, MAVLinkMessage, mavlink
 
 log = logging.getLogger(__name__)
 
-# Per-poll read budget so that a flood cannot starve the physics loop (the kernel drops the rest).
+# Per-poll read budget so that a flood cannot starve the physics loop (the kernel drops the rest):
+# at most this many datagrams / bytes per link, and no more reading once POLL_BUDGET_S is spent.
 MAX_DATAGRAMS_PER_POLL = 128
 MAX_TCP_BYTES_PER_POLL = 65536
+POLL_BUDGET_S = 0.003
 # A TCP peer that does not read is dropped from, not waited for (ArduPilot checks txspace()).
 TCP_TX_LIMIT = 256 * 1024
 UDP_TX_BUDGET = 64 * 1024  # what txspace() reports on UDP, where the kernel does the queueing
@@ -62,6 +65,14 @@ class Link:
         return f"<{type(self).__name__} {self.index} {self.name}>"
 
     # --- receive ------------------------------------------------------------------------------
+    def resync(self) -> None:
+        """Forget any partial packet (a datagram boundary is a packet boundary on UDP)."""
+        p = self._parser
+        p.buf = bytearray()
+        p.buf_index = 0
+        p.expected_length = mavlink.HEADER_LEN_V1 + 2
+        p.have_prefix_error = False
+
     def parse(self, data: bytes) -> list[MAVLinkMessage]:
         """Feed raw bytes; return the valid messages among them (errors are only counted)."""
         self.stats.rx_bytes += len(data)
@@ -140,15 +151,20 @@ class UdpLink(Link):
                 log.debug("%s: sendto failed: %s", self.name, exc)
             return False
 
-    def read_ready(self) -> list[MAVLinkMessage]:
+    def read_ready(self, deadline: float = float("inf")) -> list[MAVLinkMessage]:
         out: list[MAVLinkMessage] = []
         for _ in range(MAX_DATAGRAMS_PER_POLL):
+            if time.perf_counter() > deadline:
+                break
             try:
                 data, _addr = self.sock.recvfrom(65536)
             except (BlockingIOError, InterruptedError):
                 break
             except OSError:  # ECONNREFUSED from an earlier send and the like: nothing to read
                 break
+            # pymavlink drops a whole claimed length on a bad CRC; a garbage header must not
+            # swallow the valid packets of the next datagrams, so each datagram parses alone.
+            self.resync()
             out.extend(self.parse(data))
         return out
 
@@ -191,10 +207,10 @@ class TcpLink(Link):
                 return
             del self._out[:n]
 
-    def read_ready(self) -> list[MAVLinkMessage]:
+    def read_ready(self, deadline: float = float("inf")) -> list[MAVLinkMessage]:
         out: list[MAVLinkMessage] = []
         budget = MAX_TCP_BYTES_PER_POLL
-        while budget > 0:
+        while budget > 0 and time.perf_counter() <= deadline:
             try:
                 data = self.sock.recv(min(budget, 16384))
             except (BlockingIOError, InterruptedError):
@@ -327,12 +343,13 @@ class LinkSet:
         except (InterruptedError, OSError):
             return 0
         count = 0
+        deadline = time.perf_counter() + POLL_BUDGET_S
         for key, _ in events:
             link = key.data
             if link is None:
                 self._accept()
                 continue
-            msgs = link.read_ready()
+            msgs = link.read_ready(deadline)
             for m in msgs:
                 count += 1
                 on_message(link, m)
