@@ -32,6 +32,7 @@ BASE_MODE_DISARMED = (M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | M.MAV_MODE_FLAG_GUID
                       | M.MAV_MODE_FLAG_STABILIZE_ENABLED | M.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED)
 TIMESYNC_INTERVAL_S = 10.0
 BATTERY_DT_S = 0.1
+HOUSEKEEPING_DT_S = 0.01  # status texts, home changes, TIMESYNC, parameter streaming
 INIT_TIME_S = 1.0  # HEARTBEAT says BOOT until the vehicle has run this long
 GCS_TYPES = ("HEARTBEAT", "RC_CHANNELS_OVERRIDE", "MANUAL_CONTROL")
 FTP_NAK, FTP_ERR_FILE_NOT_FOUND = 129, 10
@@ -58,6 +59,7 @@ class VehicleComponent(Component):
         self._last_home: object = None
         self._next_timesync = 0.0
         self._next_battery = 0.0
+        self._next_house = -1.0
 
     # --- heartbeat ----------------------------------------------------------------------------
     def base_mode(self) -> int:
@@ -95,6 +97,7 @@ class VehicleComponent(Component):
             st.rebase(now_s)
         self._next_timesync = now_s
         self._next_battery = now_s
+        self._next_house = now_s
 
     def streams_of(self, link: Link) -> LinkStreams:
         return self.streams.setdefault(link.index, LinkStreams())
@@ -131,21 +134,8 @@ class VehicleComponent(Component):
 
     # --- periodic -----------------------------------------------------------------------------
     def update(self, now_s: float) -> None:
-        ap = self.ap
-        if now_s >= self._next_battery:
-            self._next_battery = now_s + BATTERY_DT_S
-            self.view.battery.update(now_s, self.view.throttle())
-        for severity, text in ap.pop_statustexts():
-            self.send_text(severity, text)
-        if self.view.home() is not None:
-            version = self.view.home_version()
-            if version != self._last_home:  # set or moved (arming resets home)
-                self._last_home = version
-                self.send_home(None, now_s)
-        if now_s >= self._next_timesync:
-            self._next_timesync = now_s + TIMESYNC_INTERVAL_S
-            self.send(M.MAVLink_timesync_message(0, self._time_ns(now_s)))
-        self.params.update()
+        if now_s >= self._next_house or self.params.busy:
+            self._housekeeping(now_s)
         built: dict[int, MAVLinkMessage | None] = {}
         for idx, st in self.streams.items():
             if now_s + 1e-6 < st.earliest:
@@ -157,6 +147,24 @@ class VehicleComponent(Component):
                 m = built[mid]
                 if m is not None and link is not None:
                     self.send(m, link)
+
+    def _housekeeping(self, now_s: float) -> None:
+        """At HOUSEKEEPING_DT_S (ArduPilot's texts and home go out from its 50-400 Hz send loop)."""
+        self._next_house = now_s + HOUSEKEEPING_DT_S
+        if now_s >= self._next_battery:
+            self._next_battery = now_s + BATTERY_DT_S
+            self.view.battery.update(now_s, self.view.throttle())
+        for severity, text in self.ap.pop_statustexts():
+            self.send_text(severity, text)
+        if self.view.home() is not None:
+            version = self.view.home_version()
+            if version != self._last_home:  # set or moved (arming resets home)
+                self._last_home = version
+                self.send_home(None, now_s)
+        if now_s >= self._next_timesync:
+            self._next_timesync = now_s + TIMESYNC_INTERVAL_S
+            self.send(M.MAVLink_timesync_message(0, self._time_ns(now_s)))
+        self.params.update()
 
     def _time_ns(self, now_s: float) -> int:
         return self.view.boot_us(now_s) * 1000
