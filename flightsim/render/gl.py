@@ -162,6 +162,8 @@ class DynamicMesh:
             return
         # Same interleaving pyrender uses for a primitive with positions and colours only.
         data = np.ascontiguousarray(np.hstack([positions, colours]), dtype=np.float32)
+        if _SHARED is not None:
+            _SHARED._platform.make_current()  # released after each render (see _release)
         GL.glBindBuffer(GL.GL_ARRAY_BUFFER, prim._buffers[0])
         GL.glBufferSubData(GL.GL_ARRAY_BUFFER, 0, data.nbytes, data)
         GL.glBindBuffer(GL.GL_ARRAY_BUFFER, 0)
