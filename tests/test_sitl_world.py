@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 import os
 import time
+from pathlib import Path
 
 import pytest
 
@@ -229,3 +230,88 @@ def test_tlog_reads_back(sitl_factory, tmp_path) -> None:
     assert types.get("HEARTBEAT", 0) >= 4 and types.get("ATTITUDE", 0) >= 19
     assert types.get("COMMAND_LONG", 0) >= 2 and types.get("COMMAND_ACK", 0) >= 2  # both directions
     assert abs(stamps[0] - time.time()) < 3600 and stamps == sorted(stamps)
+
+
+def test_protocol_details(sitl) -> None:
+    """TIMESYNC, own-id loop drop, PREARM health bit, HOME_POSITION on set and on arming,
+    CONDITION_YAW / DO_CHANGE_SPEED / DO_REPOSITION, EXTENDED_SYS_STATE on request."""
+    h = sitl
+    h.mav.mav.timesync_send(0, 123456789)
+    ts = h.wait(lambda m: m.get_type() == "TIMESYNC" and m.tc1 != 0, what="TIMESYNC reply")
+    assert ts.ts1 == 123456789
+    # A packet carrying the vehicle's own ids is a loop: dropped, not answered.
+    loop = M.MAVLink(None, srcSystem=1, srcComponent=1)
+    h.mav.write(M.MAVLink_command_long_message(1, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, 148, 0, 0, 0, 0, 0, 0).pack(loop))
+    assert not [m for m in h.drain(0.5) if m.get_type() == "COMMAND_ACK"]
+    h.mav.mav.request_data_stream_send(1, 0, M.MAV_DATA_STREAM_EXTENDED_STATUS, 2, 1)
+    msgs = h.advance(1000)
+    prearm = M.MAV_SYS_STATUS_PREARM_CHECK
+    st = of(msgs, "SYS_STATUS")[-1]
+    assert st.onboard_control_sensors_present & prearm and not st.onboard_control_sensors_health & prearm
+    assert not of(msgs, "HOME_POSITION")
+    msgs = h.advance(7000)  # the estimator settles: home is set and announced unsolicited
+    assert of(msgs, "HOME_POSITION") and of(msgs, "GPS_GLOBAL_ORIGIN")
+    assert of(msgs, "SYS_STATUS")[-1].onboard_control_sensors_health & prearm
+    assert of(msgs, "GPS_RAW_INT")[-1].fix_type >= 3 and of(msgs, "GPS_RAW_INT")[-1].satellites_visible == 10
+    assert h.command(M.MAV_CMD_DO_SET_MODE, 1, GUIDED).result == 0
+    lat_e7 = of(msgs, "GPS_RAW_INT")[-1].lat
+    h.mav.mav.command_int_send(1, 1, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_DO_REPOSITION, 0, 0,
+                               -1, 0, 0, 0, lat_e7 + 90, of(msgs, "GPS_RAW_INT")[-1].lon, 10)
+    ack = h.wait(lambda m: m.get_type() == "COMMAND_ACK" and m.command == M.MAV_CMD_DO_REPOSITION)
+    assert ack.result == M.MAV_RESULT_ACCEPTED  # in GUIDED (landed: stored, the copter stays down)
+    assert h.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == 0
+    msgs = h.advance(500)
+    assert of(msgs, "HOME_POSITION"), "arming resets home and re-announces it"
+    assert h.command(M.MAV_CMD_CONDITION_YAW, 90, 30, 1, 0).result == M.MAV_RESULT_ACCEPTED
+    assert h.command(M.MAV_CMD_CONDITION_YAW, 400, 30, 1, 0).result == M.MAV_RESULT_FAILED
+    assert h.command(M.MAV_CMD_DO_CHANGE_SPEED, 1, 5).result == M.MAV_RESULT_ACCEPTED
+    assert h.command(M.MAV_CMD_DO_SET_MODE, 1, 0).result == 0
+    assert h.command(M.MAV_CMD_DO_REPOSITION, -1, 0, 0, 0, -35.36, 149.16, 10).result == M.MAV_RESULT_DENIED
+
+
+@pytest.mark.slow
+def test_gcs_failsafe_from_sysid_mygcs_heartbeats(sitl) -> None:
+    """FS_GCS_ENABLE=5 (Land): armed by the first HEARTBEAT from SYSID_MYGCS (255), trips after
+    FS_GCS_TIMEOUT (5 s) of silence; the copter lands (ArduCopter events.cpp)."""
+    h = sitl
+    h.mav.mav.param_set_send(1, 1, b"FS_GCS_ENABLE", 5, M.MAV_PARAM_TYPE_INT8)
+    h.wait(lambda m: m.get_type() == "PARAM_VALUE")
+    assert world(h, wc.CMD_RESET, 2, 1).result == 0
+    for _ in range(10):  # a GCS heartbeat per simulated second
+        h.mav.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        msgs = h.advance(1000)
+    assert of(msgs, "HEARTBEAT")[-1].custom_mode == GUIDED
+    msgs = h.advance(7000)
+    assert of(msgs, "HEARTBEAT")[-1].custom_mode == 9  # LAND
+    assert any("ailsafe" in (m.text or "") for m in msgs if m.get_type() == "STATUSTEXT")
+
+
+def test_wait_tcp_blocks_boot_until_a_client(sitl_factory) -> None:
+    import socket
+    import threading
+
+    from conftest import free_sitl_instance
+
+    from autopilot_bridge.sitl import Sitl, SitlConfig
+
+    inst = free_sitl_instance()
+    udp = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    udp.bind(("127.0.0.1", 14550 + 10 * inst))
+    udp.settimeout(1.0)
+    import tempfile
+    s = Sitl(SitlConfig(instance=inst, wait_tcp=True, state_dir=Path(tempfile.mkdtemp())))
+    stop = threading.Event()
+    th = threading.Thread(target=s.run, args=(stop,), daemon=True)
+    th.start()
+    try:
+        with pytest.raises(socket.timeout):
+            udp.recvfrom(1000)  # nothing until someone connects on TCP
+        c = socket.create_connection(("127.0.0.1", 5760 + 10 * inst), timeout=5)
+        data, _ = udp.recvfrom(1000)
+        assert data[0] == 0xFD
+        c.close()
+    finally:
+        stop.set()
+        th.join(5)
+        s.close()
+        udp.close()

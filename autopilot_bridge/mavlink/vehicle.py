@@ -189,8 +189,8 @@ class VehicleComponent(Component):
         elif t == "REQUEST_DATA_STREAM":
             self._request_data_stream(msg, link, now_s)
         elif t == "TIMESYNC":
-            if msg.tc1 == 0:
-                self.send(M.MAVLink_timesync_message(self._time_ns(now_s), msg.ts1), link)
+            if msg.tc1 == 0:  # a request; tc1 = 0 would read as one too, so never reply 0
+                self.send(M.MAVLink_timesync_message(max(1, self._time_ns(now_s)), msg.ts1), link)
         elif t == "FILE_TRANSFER_PROTOCOL":
             self._ftp_nak(msg, link)
         elif self.params.handle(msg, link) or self.mission.handle(msg, link):
