@@ -315,3 +315,57 @@ def test_wait_tcp_blocks_boot_until_a_client(sitl_factory) -> None:
         th.join(5)
         s.close()
         udp.close()
+
+
+@pytest.mark.slow
+def test_mission_player_drives_the_intruder(sitl_factory) -> None:
+    """--mission: start poses from the mission, the intruder flown by the player through its own
+    GUIDED API (so within the same limits as the chaser), deterministic for a seed."""
+    root = Path(__file__).resolve().parents[1]
+    h = sitl_factory(mission=root / "missions" / "straight_line.yaml")
+
+    def episode():
+        assert world(h, wc.CMD_RESET, 11, 1).result == 0
+        h.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 200000, sysid=2)
+        h.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 200000, sysid=1)
+        msgs = []
+        for _ in range(10):
+            msgs += h.advance(1000)
+        return msgs
+    msgs = episode()
+    intr = of(msgs, "LOCAL_POSITION_NED", 2)
+    chaser = of(msgs, "LOCAL_POSITION_NED", 1)
+    moved = math.hypot(intr[-1].x - intr[0].x, intr[-1].y - intr[0].y)
+    assert moved > 3.0, f"the intruder moved only {moved:.1f} m"
+    assert math.hypot(chaser[-1].vx, chaser[-1].vy) < 0.2  # the chaser holds (nobody commands it)
+    again = of(episode(), "LOCAL_POSITION_NED", 2)
+    assert [(m.x, m.y, m.z) for m in again] == [(m.x, m.y, m.z) for m in intr]
+
+
+def test_component_hook_sends_within_the_span(sitl) -> None:
+    """A component added to the endpoint (the camera's way in) runs after every physics step: what
+    it sends during a lockstep span arrives before the span's ack."""
+    from autopilot_bridge.mavlink.component import Component
+
+    class Ticker(Component):
+        accepts_broadcast = False
+
+        def __init__(self) -> None:
+            super().__init__(1, 100)
+            self.next = 0.0
+
+        def update(self, now_s: float) -> None:
+            if now_s >= self.next:
+                self.next = now_s + 0.1
+                self.send(M.MAVLink_named_value_float_message(int(now_s * 1000), b"tick", now_s))
+
+        def heartbeat(self):
+            return M.MAVLink_heartbeat_message(M.MAV_TYPE_CAMERA, M.MAV_AUTOPILOT_INVALID, 0, 0, 4, 3)
+
+    h = sitl
+    h.sitl.endpoint.add(Ticker())  # while paused, between spans
+    msgs = h.advance(1000)
+    ticks = [m for m in msgs if m.get_type() == "NAMED_VALUE_FLOAT" and m.get_srcComponent() == 100]
+    assert len(ticks) == 10 and ticks[-1].value == pytest.approx(0.9025, abs=1e-4)  # sim time, 10 Hz
+    cams = [m for m in msgs if m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 100]
+    assert cams and h.mav.target_system == 1  # a camera heartbeat does not steal pymavlink's lock
