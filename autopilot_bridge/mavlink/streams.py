@@ -59,6 +59,7 @@ ON_REQUEST: tuple[int, ...] = (
 KNOWN_IDS: frozenset[int] = frozenset(GROUP_OF) | frozenset(ON_REQUEST)
 
 _EPS = 1e-6  # sim-time comparisons: the clock is a sum of dt steps
+MIN_INTERVAL_MS = 3  # set_ap_message_interval: at most 80% of the 2.5 ms main loop
 
 
 @dataclass(slots=True)
@@ -83,15 +84,19 @@ class LinkStreams:
         self._recompute()
 
     def set_group_rate(self, group: str, rate_hz: float, now_s: float) -> None:
-        """REQUEST_DATA_STREAM: re-set the interval of every message of the group."""
+        """REQUEST_DATA_STREAM: re-set the interval of every message of the group.
+
+        As ArduPilot: whole milliseconds (1000 / rate), never faster than 80% of the 400 Hz main loop.
+        """
         self.group_rate[group] = rate_hz
+        interval = max(int(1000.0 // rate_hz), MIN_INTERVAL_MS) / 1000.0 if rate_hz > 0 else None
         for mid in STREAM_GROUPS[group]:
-            self.set_interval(mid, 1.0 / rate_hz if rate_hz > 0 else None, now_s)
+            self.set_interval(mid, interval, now_s)
 
     def default_interval(self, msgid: int) -> float | None:
         """Interval 0 in SET_MESSAGE_INTERVAL means 'default': the group's stream rate."""
         rate = self.group_rate.get(GROUP_OF.get(msgid, ""), 0.0)
-        return 1.0 / rate if rate > 0 else None
+        return max(int(1000.0 // rate), MIN_INTERVAL_MS) / 1000.0 if rate > 0 else None
 
     def due(self, now_s: float) -> list[int]:
         """Message ids due now, in id order; advances their next due time."""
