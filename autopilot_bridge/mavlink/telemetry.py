@@ -135,7 +135,7 @@ def gps_raw_int(v: VehicleView, now: float, c: Context) -> MAVLinkMessage:
     vel = v.state.velocity_ned
     fix = M.GPS_FIX_TYPE_3D_FIX if v.position_ok(now) else M.GPS_FIX_TYPE_NO_FIX
     return M.MAVLink_gps_raw_int_message(
-        int(c.unix_time(now) * 1e6), fix, _i(lat * 1e7, -900000000, 900000000),
+        int(c.unix_time(now) * 1e6) if fix else 0, fix, _i(lat * 1e7, -900000000, 900000000),
         _i(lon * 1e7, -1800000000, 1800000000), _i(alt * 1000, -2**31, 2**31 - 1), 121, 200,
         _i(_hspeed(vel) * 100, 0, 65534), _course_cdeg(vel), c.gps_sats if fix else 0,
         _i(alt * 1000, -2**31, 2**31 - 1), 300, 500, 150, 0, 0)
@@ -187,7 +187,8 @@ def battery_status(v: VehicleView, now: float, c: Context) -> MAVLinkMessage:
 
 
 def system_time(v: VehicleView, now: float, c: Context) -> MAVLinkMessage:
-    return M.MAVLink_system_time_message(int(c.unix_time(now) * 1e6), v.boot_ms(now))
+    unix_us = int(c.unix_time(now) * 1e6) if v.position_ok(now) else 0  # 0 until GPS time is known
+    return M.MAVLink_system_time_message(unix_us, v.boot_ms(now))
 
 
 def ekf_status_report(v: VehicleView, now: float, c: Context) -> MAVLinkMessage:
