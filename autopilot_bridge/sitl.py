@@ -159,9 +159,10 @@ class Sitl:
         self.player: Any = None
         self.mission: Any = None
         if cfg.mission is not None:
+            from missions.library import resolve
             from missions.loader import load_mission
 
-            self.mission = load_mission(cfg.mission)
+            self.mission = load_mission(resolve(cfg.mission))  # a path, or a library name ("zigzag")
             self.add_step_hook(MissionDriver())
         self.steps_run = 0
         for plugin in cfg.plugins:
@@ -450,8 +451,20 @@ def config_from_args(args: argparse.Namespace) -> SitlConfig:
 
 
 def run(args: argparse.Namespace) -> int:
+    from missions.errors import MissionError
+    from autopilot_bridge.parameters import ParameterError
+
     cfg = config_from_args(args)
-    sitl = Sitl(cfg)
+    try:
+        if cfg.mission is not None:  # validated before any socket or file is opened
+            from missions.library import resolve
+            from missions.loader import load_mission
+
+            load_mission(resolve(cfg.mission))
+        sitl = Sitl(cfg)
+    except (MissionError, ParameterError, OSError) as exc:  # bad input: a clear error before anything starts
+        log.error("chase sitl: %s", exc)
+        return 2
     stop = threading.Event()
 
     def _stop(signum: int, _frame: Any) -> None:
