@@ -15,9 +15,19 @@ From the newest step of the observation stack (a normalised box, ``agent.observa
 All outputs are normalised actions, clipped to [-1, 1] (``agent.action`` scales them). Integrals are
 clamped (anti-windup) to +-integral_limit in action units. Derivatives are of the error, by ``dt``.
 
-Box lost: hold still (forward, lateral, vertical 0) and yaw at ``search_yaw`` in the direction the
-box was last seen (the sign of the last non-zero e_x; clockwise if never seen) - the intruder most
-likely left the view on that side. The PID states are reset so a re-acquisition starts clean.
+Box lost: lateral and vertical 0, forward at ``lost_forward`` x the last (non-negative) forward
+command (coast on after the intruder rather than stop and let it escape), and yaw at ``search_yaw``
+in the direction the box was last seen (the sign of the last non-zero e_x; clockwise if never seen)
+- the intruder most likely left the view on that side. The PID states are reset so a
+re-acquisition starts clean.
+
+Tuning (closed loop, tracker mode, missions/paper.yaml, default ``ActionScale``: 8 m/s forward,
+3 m/s lateral/vertical, 90 deg/s yaw; see docs/policy.md). The camera is fixed to the body, so every
+forward acceleration pitches it: a stiff forward loop (kp 1.0-1.5, or a D term on e_s to brake)
+pitched the intruder out of the top/bottom of the image when closing or braking, and yaw gains of
+1.0-1.5 (with or without D) oscillated against the autopilot's yaw-rate lag. The defaults (yaw kp
+0.6, forward kp 0.7, no I/D) tracked 6/6 seeds where the old ones (1.0 / 1.0, yaw kd 0.05, stop and
+turn at half rate when lost) tracked 4/6 and drifted to 40 m behind.
 """
 
 from __future__ import annotations
@@ -32,38 +42,43 @@ from agent.observation import STEP_SIZE, box_centre, box_perimeter, decode_box
 
 @dataclass(frozen=True)
 class PidGains:
-    yaw_kp: float = 1.0
+    yaw_kp: float = 0.6
     yaw_ki: float = 0.0
-    yaw_kd: float = 0.05
+    yaw_kd: float = 0.0
     vertical_kp: float = 1.0
     vertical_ki: float = 0.0
     vertical_kd: float = 0.0
-    forward_kp: float = 1.0
+    forward_kp: float = 0.7
     forward_ki: float = 0.0
     forward_kd: float = 0.0
     lateral_kp: float = 0.0
     align_gate: float = 1.0
     target_perimeter: float = 0.25  # keep equal to RewardConfig.target_perimeter
-    search_yaw: float = 0.5  # normalised yaw rate while the box is lost
+    search_yaw: float = 1.0  # normalised yaw rate while the box is lost
+    lost_forward: float = 0.5  # while lost, keep this fraction of the last forward command (>= 0 only)
     integral_limit: float = 0.5  # |ki * integral| bound, action units
     dt: float = 0.1  # control period (s) for the I and D terms
+    derivative_alpha: float = 1.0  # D-term low-pass: d <- alpha * raw + (1 - alpha) * d (1 = unfiltered)
 
 
 class _Pid:
-    def __init__(self, kp: float, ki: float, kd: float, integral_limit: float, dt: float) -> None:
-        self.kp, self.ki, self.kd, self.limit, self.dt = kp, ki, kd, integral_limit, dt
+    def __init__(self, kp: float, ki: float, kd: float, integral_limit: float, dt: float, alpha: float = 1.0) -> None:
+        self.kp, self.ki, self.kd, self.limit, self.dt, self.alpha = kp, ki, kd, integral_limit, dt, alpha
         self.reset()
 
     def reset(self) -> None:
         self.integral = 0.0
         self.previous: float | None = None
+        self.derivative = 0.0
 
     def __call__(self, error: float) -> float:
         if self.ki:
             self.integral = float(np.clip(self.integral + error * self.dt, -self.limit / abs(self.ki), self.limit / abs(self.ki)))
-        derivative = 0.0 if self.previous is None else (error - self.previous) / self.dt
+        if self.previous is not None:
+            raw = (error - self.previous) / self.dt
+            self.derivative = self.alpha * raw + (1.0 - self.alpha) * self.derivative
         self.previous = error
-        return self.kp * error + self.ki * self.integral + self.kd * derivative
+        return self.kp * error + self.ki * self.integral + self.kd * self.derivative
 
 
 class PidPolicy:
@@ -71,14 +86,15 @@ class PidPolicy:
 
     def __init__(self, gains: PidGains | None = None) -> None:
         self.gains = g = gains or PidGains()
-        self._yaw = _Pid(g.yaw_kp, g.yaw_ki, g.yaw_kd, g.integral_limit, g.dt)
-        self._vertical = _Pid(g.vertical_kp, g.vertical_ki, g.vertical_kd, g.integral_limit, g.dt)
-        self._forward = _Pid(g.forward_kp, g.forward_ki, g.forward_kd, g.integral_limit, g.dt)
+        self._yaw = _Pid(g.yaw_kp, g.yaw_ki, g.yaw_kd, g.integral_limit, g.dt, g.derivative_alpha)
+        self._vertical = _Pid(g.vertical_kp, g.vertical_ki, g.vertical_kd, g.integral_limit, g.dt, g.derivative_alpha)
+        self._forward = _Pid(g.forward_kp, g.forward_ki, g.forward_kd, g.integral_limit, g.dt, g.derivative_alpha)
         self.reset()
 
     def reset(self) -> None:
         self._reset_pids()
         self.last_direction = 1.0
+        self.last_forward = 0.0
 
     def _reset_pids(self) -> None:
         for pid in (self._yaw, self._vertical, self._forward):
@@ -89,7 +105,8 @@ class PidPolicy:
         box = decode_box(np.asarray(obs_stack, dtype=np.float32).reshape(-1, STEP_SIZE)[-1])
         if box is None:
             self._reset_pids()
-            return np.array([0.0, 0.0, 0.0, g.search_yaw * self.last_direction], dtype=np.float32)
+            forward = g.lost_forward * max(self.last_forward, 0.0)
+            return np.array([forward, 0.0, 0.0, g.search_yaw * self.last_direction], dtype=np.float32)
 
         cx, cy = box_centre(box)
         e_x, e_y = 2.0 * (cx - 0.5), 2.0 * (cy - 0.5)
@@ -100,5 +117,6 @@ class PidPolicy:
         forward = self._forward(e_s)
         if forward > 0:
             forward *= max(0.0, 1.0 - g.align_gate * abs(e_x))
+        self.last_forward = float(np.clip(forward, -1.0, 1.0))
         action = [forward, g.lateral_kp * e_x, self._vertical(e_y), self._yaw(e_x)]
         return np.clip(np.array(action, dtype=np.float32), -1.0, 1.0)

@@ -61,13 +61,23 @@ def test_outputs_are_clipped():
 
 
 def test_lost_box_searches_towards_last_seen_side():
-    pid = PidPolicy()
+    pid = PidPolicy(PidGains(search_yaw=0.5, lost_forward=0.0))
     lost = obs(None)
     np.testing.assert_allclose(pid.act(lost), [0, 0, 0, 0.5])  # never seen: clockwise
     pid.act(obs(square(0.1, 0.5)))  # last seen on the left
     np.testing.assert_allclose(pid.act(lost), [0, 0, 0, -0.5])
     pid.reset()
     np.testing.assert_allclose(pid.act(lost), [0, 0, 0, 0.5])
+
+
+def test_lost_box_coasts_on_at_a_fraction_of_the_last_forward_command():
+    pid = PidPolicy(PidGains(lost_forward=0.5))
+    forward = pid.act(obs(square(0.5, 0.5, side=0.02)))[0]  # small centred box: forward
+    assert forward > 0
+    a = pid.act(obs(None))
+    assert a[0] == pytest.approx(0.5 * forward) and a[1] == a[2] == 0 and a[3] == pytest.approx(pid.gains.search_yaw)
+    pid.reset()
+    assert pid.act(obs(None))[0] == 0.0
 
 
 def test_integral_and_derivative_terms():
@@ -78,3 +88,6 @@ def test_integral_and_derivative_terms():
     d = PidPolicy(PidGains(yaw_kp=0.0, yaw_kd=0.1, dt=0.1))
     assert d.act(obs(square(0.5, 0.5)))[3] == 0.0
     assert d.act(obs(square(0.6, 0.5)))[3] == pytest.approx(0.2)  # 0.1 * 0.2 / 0.1
+    f = PidPolicy(PidGains(yaw_kp=0.0, yaw_kd=0.1, dt=0.1, derivative_alpha=0.25))
+    f.act(obs(square(0.5, 0.5)))
+    assert f.act(obs(square(0.6, 0.5)))[3] == pytest.approx(0.05)  # low-passed: 0.25 * 0.2
