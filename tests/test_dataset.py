@@ -1,7 +1,6 @@
 """``chase dataset``: layout, reproducibility, labels that agree with the ground truth."""
 
 import csv
-import math
 import os
 from pathlib import Path
 

@@ -126,6 +126,21 @@ class Mode:
                                                   rate, dt)
         ap.att.set_throttle_out(ap.pos.throttle, ap.nav.cos_tilt)
 
+    def run_hold(self, dt: float) -> None:
+        """Hold the current point with zero velocity and climb targets (BRAKE, and LOITER with
+        centred sticks); on the ground, the safe ground handling instead."""
+        ap = self.ap
+        if self.is_disarmed_or_landed():
+            self.make_safe_ground_handling(dt)
+            return
+        ap.motors.desired = DesiredSpool.THROTTLE_UNLIMITED
+        if ap.land_complete_maybe:
+            ap.pos.soften_xy_for_landing()
+        ap.pos.input_vel_accel_xy(0.0, 0.0, 0.0, 0.0, dt)
+        ap.pos.set_pos_target_z_from_climb_rate(0.0, dt)
+        self.update_pos_controllers(dt)
+        self.attitude_from_pos(dt, True, 0.0, 0.0)
+
     def update_pos_controllers(self, dt: float) -> None:
         """Run the xy and z tracking loops on the current estimate."""
         ap = self.ap

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from autopilot_bridge.control.motors import DesiredSpool
 from autopilot_bridge.control.position import PosConfig
 from autopilot_bridge.modes import ModeNumber
 from autopilot_bridge.modes.base import Mode
@@ -50,17 +49,7 @@ class ModeLoiter(Mode):
         return True
 
     def run(self, dt: float) -> None:
-        ap = self.ap
         if self.takeoff.running and not self.takeoff.complete:
             self.takeoff.run(dt, (True, 0.0, 0.0))
             return
-        if self.is_disarmed_or_landed():
-            self.make_safe_ground_handling(dt)
-            return
-        ap.motors.desired = DesiredSpool.THROTTLE_UNLIMITED
-        if ap.land_complete_maybe:
-            ap.pos.soften_xy_for_landing()
-        ap.pos.input_vel_accel_xy(0.0, 0.0, 0.0, 0.0, dt)
-        ap.pos.set_pos_target_z_from_climb_rate(0.0, dt)
-        self.update_pos_controllers(dt)
-        self.attitude_from_pos(dt, True, 0.0, 0.0)
+        self.run_hold(dt)
