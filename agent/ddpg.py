@@ -76,6 +76,13 @@ class DDPGConfig:
     ou_dt: float = 0.1
     ou_sigma_decay: float = 1.0
     ou_sigma_min: float = 0.0
+    # Learning from demonstrations (not in the paper; all off by default = the paper's DDPG): the
+    # actor loss becomes -Q(s, mu(s)) / mean|Q| + w * BC, with BC = mean over a demo batch of
+    # |mu(s_d) - a_d|^2 where the critic rates a_d above mu(s_d) (the Q-filter of Nair et al. 2018),
+    # w = bc_weight decaying linearly to 0 over bc_decay_updates updates (0: constant).
+    bc_weight: float = 0.0
+    bc_decay_updates: int = 0
+    bc_q_filter: bool = True
     seed: int = 0
     torch_threads: int = 1  # 0 leaves torch's own setting alone
 
@@ -159,6 +166,9 @@ class DDPG:
         self.noise = OUNoise(c.action_dim, ou, seed=c.seed + 1)
         self.replay = ReplayBuffer(c.buffer_size, c.obs_shape, c.action_dim, seed=c.seed + 2)
 
+        self.demo_obs = np.zeros((0, *c.obs_shape), dtype=np.float32)  # demonstrations for the BC term
+        self.demo_actions = np.zeros((0, c.action_dim), dtype=np.float32)
+        self._demo_rng = np.random.default_rng(c.seed + 3)
         self.total_steps = 0  # transitions observed
         self.updates = 0
         self.episodes = 0  # episodes ended
@@ -203,8 +213,43 @@ class DDPG:
             metrics = self.update(self.replay.sample(self.config.batch_size))
         return metrics
 
-    def update(self, batch: Batch) -> dict[str, float]:
-        """One critic step, one actor step and one soft target update on ``batch``."""
+    def add_demonstrations(self, obs: np.ndarray, actions: np.ndarray) -> None:
+        """Keep (s, a) pairs of a demonstrator for the BC term (their transitions go to the replay too)."""
+        self.demo_obs = np.concatenate([self.demo_obs, np.asarray(obs, np.float32).reshape(-1, *self.config.obs_shape)])
+        self.demo_actions = np.concatenate([self.demo_actions, np.asarray(actions, np.float32).reshape(-1, self.config.action_dim)])
+        if len(self.demo_actions) > self.config.buffer_size:  # keep the newest, like the replay buffer
+            self.demo_obs = self.demo_obs[-self.config.buffer_size:]
+            self.demo_actions = self.demo_actions[-self.config.buffer_size:]
+
+    def bc_weight_now(self) -> float:
+        c = self.config
+        if c.bc_weight <= 0 or len(self.demo_actions) == 0:
+            return 0.0
+        if c.bc_decay_updates <= 0:
+            return c.bc_weight
+        return c.bc_weight * max(0.0, 1.0 - self.updates / c.bc_decay_updates)
+
+    def _demo_batch(self) -> tuple[torch.Tensor, torch.Tensor]:
+        idx = self._demo_rng.integers(0, len(self.demo_actions), size=self.config.batch_size)
+        return torch.as_tensor(self.demo_obs[idx]), torch.as_tensor(self.demo_actions[idx])
+
+    def pretrain_actor(self, steps: int) -> float:
+        """Behaviour cloning only (``steps`` Adam steps on demo batches), then the target actor is set to
+        the result: the learner starts from the demonstrator instead of a random policy. Last BC loss."""
+        loss = torch.zeros(())
+        self.actor.train()
+        for _ in range(steps):
+            obs, act = self._demo_batch()
+            loss = ((self.actor(obs) - act) ** 2).sum(-1).mean()
+            self.actor_opt.zero_grad(set_to_none=True)
+            loss.backward()
+            self.actor_opt.step()
+        self.target_actor.load_state_dict(self.actor.state_dict())
+        return float(loss.item())
+
+    def update(self, batch: Batch, *, update_actor: bool = True) -> dict[str, float]:
+        """One critic step, one actor step and one soft target update on ``batch``.
+        ``update_actor`` False: critic only (a warm-up of Q for a pretrained actor)."""
         c = self.config
         obs = torch.as_tensor(batch.obs, dtype=torch.float32)
         actions = torch.as_tensor(batch.actions, dtype=torch.float32)
@@ -224,11 +269,25 @@ class DDPG:
         if c.grad_clip_norm:
             nn.utils.clip_grad_norm_(self.critic.parameters(), c.grad_clip_norm)
         self.critic_opt.step()
+        if not update_actor:
+            soft_update(self.target_critic, self.critic, c.tau)
+            return {"critic_loss": critic_loss.item(), "actor_loss": math.nan, "q_mean": q.detach().mean().item() / c.reward_scale}
 
-        # Actor: ascend Q(s, mu(s)) through a frozen, eval-mode critic.
+        # Actor: ascend Q(s, mu(s)) through a frozen, eval-mode critic (+ the optional BC term).
         self.actor.train()
         self.critic.eval().requires_grad_(False)
-        actor_loss = -self.critic(obs, self.actor(obs)).mean()
+        q_pi = self.critic(obs, self.actor(obs))
+        actor_loss = -q_pi.mean()
+        bc_w = self.bc_weight_now()
+        if bc_w > 0:
+            demo_obs, demo_act = self._demo_batch()
+            mu_d = self.actor(demo_obs)
+            keep = torch.ones(len(demo_act))
+            if c.bc_q_filter:
+                with torch.no_grad():
+                    keep = (self.critic(demo_obs, demo_act) > self.critic(demo_obs, mu_d)).float().reshape(-1)
+            bc = (((mu_d - demo_act) ** 2).sum(-1) * keep).mean()
+            actor_loss = actor_loss / q_pi.abs().mean().detach().clamp(min=1e-6) + bc_w * bc
         self.actor_opt.zero_grad(set_to_none=True)
         actor_loss.backward()
         if c.grad_clip_norm:
@@ -298,6 +357,11 @@ class DDPG:
         path.parent.mkdir(parents=True, exist_ok=True)
         if replay:
             self.replay.save(replay_path(path))
+            if len(self.demo_actions):
+                tmp = path.with_name(path.name + ".demos.tmp")
+                with open(tmp, "wb") as f:
+                    np.savez(f, obs=self.demo_obs, actions=self.demo_actions)
+                os.replace(tmp, demos_path(path))
         tmp = path.with_name(path.name + ".tmp")
         with open(tmp, "wb") as f:
             torch.save(self.state_dict(), f)
@@ -323,9 +387,17 @@ class DDPG:
             agent.replay = ReplayBuffer.load(rp)
         elif replay:
             log.warning("no replay buffer next to %s: resuming with an empty one", path)
+        if replay and demos_path(path).exists():
+            with np.load(demos_path(path)) as demos:
+                agent.add_demonstrations(demos["obs"], demos["actions"])
         return agent
 
 
 def replay_path(checkpoint: str | os.PathLike) -> Path:
     p = Path(checkpoint)
     return p.with_name(p.name + ".replay.npz")
+
+
+def demos_path(checkpoint: str | os.PathLike) -> Path:
+    p = Path(checkpoint)
+    return p.with_name(p.name + ".demos.npz")

@@ -11,6 +11,22 @@ A run folder (``--out RUN``) gets:
 
 Episode k (0-based) of a run with ``--seed S`` resets the simulator with ``train_seed(S, k)``, so a
 resumed run replays exactly the episodes it would have flown.
+
+Learning from demonstrations (optional; the paper learns from scratch, which does not fit in the
+2-hour budget at ~60 steps/s here), in this order before the first DDPG episode of a new run:
+
+1. ``--demo-episodes N``: N episodes flown by the PID baseline (``agent.pid``), with OU noise of
+   ``--demo-noise`` sigma on its actions for coverage; every transition goes into the replay buffer
+   and every (s, PID action without the noise) into the demonstration set. Seeds ``demo_seed(S, k)``: disjoint from training
+   and evaluation episodes.
+2. ``--bc-pretrain-steps K``: K behaviour-cloning steps of the actor on the demonstrations; the
+   target actor is then set to it.
+3. ``--critic-warmup U``: U critic-only updates on the buffer (Q of the cloned policy), so the first
+   actor updates follow a meaningful gradient.
+4. DDPG as usual, with ``--bc-weight W`` (``DDPGConfig.bc_weight``): a Q-filtered BC term on the
+   actor that decays linearly to 0 over ``--bc-decay-updates`` updates. ``--expert-labels`` adds, after
+   every episode, the PID's action on each state the learner visited to the demonstration set
+   (DAgger: the clone is corrected on its own state distribution, not only the PID's).
 """
 
 from __future__ import annotations
@@ -58,6 +74,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--batch-size", type=int, default=128)
     parser.add_argument("--buffer-size", type=int, default=100_000)
     parser.add_argument("--ou-sigma", type=float, default=0.2)
+    parser.add_argument("--update-every", type=int, default=1, metavar="N",
+                        help="DDPG updates every N environment steps (DDPGConfig.update_every)")
+    parser.add_argument("--demo-episodes", type=int, default=0, metavar="N",
+                        help="seed the replay buffer with N PID-baseline episodes (DDPG from demonstrations)")
+    parser.add_argument("--demo-noise", type=float, default=0.1, help="OU sigma on the demonstrator's actions")
+    parser.add_argument("--bc-pretrain-steps", type=int, default=0, metavar="K",
+                        help="behaviour-cloning steps of the actor on the demonstrations before flying")
+    parser.add_argument("--critic-warmup", type=int, default=0, metavar="U",
+                        help="critic-only updates on the demonstration buffer before flying")
+    parser.add_argument("--expert-labels", action="store_true",
+                        help="label the states the learner visits with the PID's actions for the BC term (DAgger)")
+    parser.add_argument("--bc-weight", type=float, default=0.0, help="weight of the Q-filtered BC term (0: off)")
+    parser.add_argument("--bc-decay-updates", type=int, default=0,
+                        help="updates over which --bc-weight decays linearly to 0 (0: constant)")
     parser.add_argument("--torch-threads", type=int, default=1)
     parser.add_argument("--no-tensorboard", action="store_true")
     parser.add_argument("--no-progress", action="store_true", help="no tqdm progress bar")
@@ -98,8 +128,61 @@ def _make_agent(args: argparse.Namespace, run_dir: Path) -> Any:
         raise SystemExit(f"{run_dir} already holds a run: pass --resume to continue it or choose another --out")
     cfg = DDPGConfig(seed=args.seed, learning_starts=args.learning_starts, updates_per_step=args.updates_per_step,
                      batch_size=args.batch_size, buffer_size=args.buffer_size, ou_sigma=args.ou_sigma,
-                     ou_dt=args.control_period, torch_threads=args.torch_threads)
+                     ou_dt=args.control_period, torch_threads=args.torch_threads, update_every=args.update_every,
+                     bc_weight=args.bc_weight, bc_decay_updates=args.bc_decay_updates)
     return DDPG(cfg)
+
+
+def demo_seed(seed: int, episode: int) -> int:
+    """Simulator seed of demonstration episode ``episode`` (another stride than training and eval)."""
+    return (seed * 1_000_003 + 5_000_000 + episode) % (wc.MAX_SEED + 1)
+
+
+def collect_demonstrations(env: Any, agent: Any, args: argparse.Namespace) -> list[dict[str, Any]]:
+    """Fly ``--demo-episodes`` PID episodes (noisy actions), storing them in the replay and demo set."""
+    from agent.noise import OUConfig, OUNoise
+    from agent.pid import PidGains, PidPolicy
+
+    pid = PidPolicy(PidGains(dt=args.control_period))
+    noise = OUNoise(4, OUConfig(sigma=args.demo_noise, dt=args.control_period), seed=args.seed + 10)
+    rows = []
+    for k in range(args.demo_episodes):
+        obs, _ = env.reset(options={"sim_seed": demo_seed(args.seed, k)})
+        pid.reset()
+        noise.reset()
+        demo_obs, demo_act, rewards = [], [], []
+        terminated = truncated = False
+        while not (terminated or truncated):
+            label = pid.act(obs)  # the demonstration set keeps the PID's own action; the replay what was flown
+            action = np.clip(label + (noise.sample() if args.demo_noise > 0 else 0.0), -1, 1).astype(np.float32)
+            next_obs, reward, terminated, truncated, _ = env.step(action)
+            agent.replay.add(obs, action, reward, next_obs, terminated)
+            demo_obs.append(obs)
+            demo_act.append(label)
+            rewards.append(reward)
+            obs = next_obs
+        agent.add_demonstrations(np.array(demo_obs), np.array(demo_act))
+        rows.append({"steps": len(rewards), "total_reward": float(np.sum(rewards)), "tracked": bool(truncated)})
+        log.info("demo %d/%d: %d steps, reward %.0f, tracked %s", k + 1, args.demo_episodes, len(rewards),
+                 rows[-1]["total_reward"], truncated)
+    return rows
+
+
+def prepare_from_demonstrations(env: Any, agent: Any, args: argparse.Namespace) -> dict[str, Any]:
+    """Steps 1-3 of the module docstring, for a new run; returns what to record in run.json."""
+    t0 = time.monotonic()
+    rows = collect_demonstrations(env, agent, args)
+    done: dict[str, Any] = {"demo_episodes": len(rows), "demo_transitions": int(sum(r["steps"] for r in rows)),
+                            "demo_tracked": int(sum(r["tracked"] for r in rows)), "demo_s": time.monotonic() - t0}
+    if args.bc_pretrain_steps and len(agent.demo_actions):
+        done["bc_pretrain_loss"] = agent.pretrain_actor(args.bc_pretrain_steps)
+    t1 = time.monotonic()
+    for _ in range(args.critic_warmup if len(agent.replay) >= agent.config.batch_size else 0):
+        metrics = agent.update(agent.replay.sample(agent.config.batch_size), update_actor=False)
+        done["critic_warmup_loss"] = metrics["critic_loss"]
+    done["pretrain_s"] = time.monotonic() - t1
+    log.info("from demonstrations: %s", done)
+    return done
 
 
 def run(args: argparse.Namespace) -> int:
@@ -133,14 +216,22 @@ def run(args: argparse.Namespace) -> int:
         writer = SummaryWriter(str(run_dir / "tb"), purge_step=start_episode + 1 if args.resume else None)
     from tqdm import tqdm
 
+    expert = None
+    if args.expert_labels:
+        from agent.pid import PidGains, PidPolicy
+
+        expert = PidPolicy(PidGains(dt=args.control_period))
     started = time.monotonic()
     wall_offset = float(agent.metadata.get("wall_s", 0.0))
     with open_env(args, run_dir, env_cfg) as env, CsvLogger(run_dir / TRAIN_CSV, TRAIN_COLUMNS) as csv_log:
+        if not args.resume and args.demo_episodes > 0:
+            agent.metadata["demonstrations"] = prepare_from_demonstrations(env, agent, args)
+            agent.save(run_dir / CHECKPOINT, replay=not args.no_replay_save)
         bar = tqdm(total=args.episodes, initial=start_episode, unit="ep", disable=args.no_progress,
                    dynamic_ncols=True)
         try:
             for episode in range(start_episode, args.episodes):
-                row = train_episode(env, agent, train_seed(args.seed, episode))
+                row = train_episode(env, agent, train_seed(args.seed, episode), expert)
                 row["episode"] = episode + 1
                 row["wall_s"] = wall_offset + time.monotonic() - started
                 csv_log.write(row)
@@ -160,17 +251,24 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def train_episode(env: Any, agent: Any, sim_seed: int) -> dict[str, Any]:
-    """One exploring episode with a DDPG update per step; returns its ``train.csv`` row."""
+def train_episode(env: Any, agent: Any, sim_seed: int, expert: Any = None) -> dict[str, Any]:
+    """One exploring episode with a DDPG update per step; returns its ``train.csv`` row.
+
+    ``expert`` (``--expert-labels``): a PID flown in the shadow on the same observations; its actions
+    on the states the learner visits join the demonstration set (DAgger-style labels for the BC term)."""
     obs, _ = env.reset(options={"sim_seed": sim_seed})
     agent.start_episode()
-    observations, actions, rewards = [], [], []
+    if expert is not None:
+        expert.reset()
+    observations, actions, rewards, labels = [], [], [], []
     sums = {"align": 0.0, "track": 0.0, "penalty": 0.0}
     losses: dict[str, list[float]] = {"critic_loss": [], "actor_loss": []}
     terminated = truncated = False
     info: dict[str, Any] = {}
     while not (terminated or truncated):
         action = agent.act(obs, explore=True)
+        if expert is not None:
+            labels.append(expert.act(obs))
         env.step_async(action)
         metrics = agent.train_step()  # learns while the simulator flies the step (two processes, two cores)
         next_obs, reward, terminated, truncated, info = env.step_wait()
@@ -185,6 +283,8 @@ def train_episode(env: Any, agent: Any, sim_seed: int) -> dict[str, Any]:
             sums[k] += float(info.get(k, 0.0))
         obs = next_obs
     agent.end_episode()
+    if labels:
+        agent.add_demonstrations(np.array(observations), np.array(labels))
     bootstrap = 0.0
     if truncated:  # the time limit is not the end of the chase: compare Q with a bootstrapped return
         bootstrap = float(agent.q_values(obs[None], agent.act(obs, explore=False)[None])[0])
@@ -213,3 +313,4 @@ def _log_tensorboard(writer: Any, row: dict[str, Any], agent: Any) -> None:
             writer.add_scalar(f"episode/{key}", value, ep)
     writer.add_scalar("train/replay_size", len(agent.replay), ep)
     writer.add_scalar("train/noise_sigma", float(agent.noise.sigma), ep)
+    writer.add_scalar("train/bc_weight", agent.bc_weight_now(), ep)

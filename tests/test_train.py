@@ -100,3 +100,46 @@ def test_eval_writes_the_json_summary(sim_url, tmp_path) -> None:
                  "--out", str(tmp_path / "en"), "--no-progress"]) == 0
     steps = read_csv(tmp_path / "en" / "endurance_steps.csv")
     assert len(steps["step"]) == json.loads(js.read_text())["endurance_steps"] >= 1
+
+
+def test_demonstrations_seed_the_replay_and_the_bc_term(sim_url, tmp_path) -> None:
+    """--demo-episodes fills the replay with PID episodes, BC-pretrains the actor, warms up the critic,
+    and the run resumes with its demonstrations."""
+    out = tmp_path / "run"
+    assert _train(sim_url, out, 1, "--demo-episodes", "2", "--bc-pretrain-steps", "20", "--critic-warmup", "5",
+                  "--bc-weight", "1.0", "--bc-decay-updates", "1000", "--update-every", "2", "--expert-labels") == 0
+    agent = DDPG.load(out / "checkpoint.pt", replay=True)
+    demos = agent.metadata["demonstrations"]
+    flown = read_csv(out / "train.csv")["steps"][0]
+    assert demos["demo_episodes"] == 2 and demos["demo_transitions"] > 0
+    assert len(agent.demo_actions) == demos["demo_transitions"] + flown  # + the PID's labels of the flown states
+    assert len(agent.replay) == demos["demo_transitions"] + flown
+    assert agent.config.bc_weight == 1.0 and agent.config.update_every == 2 and 0 < agent.bc_weight_now() < 1.0
+    assert _train(sim_url, out, 2, "--resume") == 0
+    assert len(DDPG.load(out / "checkpoint.pt", replay=True).demo_actions) == demos["demo_transitions"] + flown
+    assert not (out / "final.pt.demos.npz").exists()
+
+
+def test_bc_pretraining_clones_the_demonstrator_and_the_bc_weight_decays() -> None:
+    import numpy as np
+
+    from agent.ddpg import DDPGConfig
+
+    rng = np.random.default_rng(0)
+    obs = rng.uniform(-1, 1, size=(256, 5, 8)).astype(np.float32)
+    acts = np.clip(obs[:, -1, :4] * 0.5, -1, 1)  # a simple demonstrator: half the newest box values
+    agent = DDPG(DDPGConfig(bc_weight=2.0, bc_decay_updates=10, batch_size=32, learning_starts=32))
+    assert agent.bc_weight_now() == 0.0  # no demonstrations yet
+    agent.add_demonstrations(obs, acts)
+    before = float(np.mean((np.stack([agent.act(o, explore=False) for o in obs[:64]]) - acts[:64]) ** 2))
+    agent.pretrain_actor(300)
+    after = float(np.mean((np.stack([agent.act(o, explore=False) for o in obs[:64]]) - acts[:64]) ** 2))
+    assert after < 0.3 * before
+    for o, a in zip(obs[:40], acts[:40]):
+        agent.observe(o, a, 1.0, o, False)
+    assert agent.bc_weight_now() == 2.0
+    for _ in range(5):
+        m = agent.update(agent.replay.sample(32))
+    assert np.isfinite(m["actor_loss"]) and agent.bc_weight_now() == 1.0
+    m = agent.update(agent.replay.sample(32), update_actor=False)
+    assert np.isnan(m["actor_loss"]) and agent.updates == 5  # critic warm-up does not count as an update
