@@ -28,9 +28,10 @@ class NetConfig:
 
     stem: int = 16
     c4: int = 24  # stride 4
-    c8: int = 40  # stride 8
-    c16: int = 64  # stride 16
+    c8: int = 48  # stride 8
+    c16: int = 96  # stride 16
     head: int = 24
+    reg_branch: bool = True  # a 3x3 block of its own for offset + size (the box was the hard part)
     heat_prior: float = 0.01  # initial heat probability (focal-loss practice)
 
     def to_dict(self) -> dict:
@@ -79,16 +80,27 @@ class TinyCenterNet(nn.Module):
         self.lat4 = ConvBNReLU(c.c4, c.head, 1)
         self.td8 = DWSep(c.head, c.head)
         self.td4 = DWSep(c.head, c.head)
-        self.out = nn.Conv2d(c.head, OUT_CHANNELS, 1)
+        if c.reg_branch:
+            self.reg = DWSep(c.head, c.head)
+            self.heat_out = nn.Conv2d(c.head, 1, 1)
+            self.reg_out = nn.Conv2d(c.head, OUT_CHANNELS - 1, 1)
+        else:
+            self.out = nn.Conv2d(c.head, OUT_CHANNELS, 1)
         self._init_head(c.heat_prior)
 
     def _init_head(self, prior: float) -> None:
-        nn.init.normal_(self.out.weight, std=0.01)
-        nn.init.zeros_(self.out.bias)
+        heat_bias = float(torch.logit(torch.tensor(prior)))
+        reg_bias = torch.tensor([0.5, 0.5, 0.3, 0.3])  # cell centre, ~5 px boxes
         with torch.no_grad():
-            self.out.bias[0] = float(torch.logit(torch.tensor(prior)))
-            self.out.bias[1:3] = 0.5  # cell centre
-            self.out.bias[3:5] = 0.3  # ~5 px boxes
+            if self.config.reg_branch:
+                for conv in (self.heat_out, self.reg_out):
+                    nn.init.normal_(conv.weight, std=0.01)
+                self.heat_out.bias.fill_(heat_bias)
+                self.reg_out.bias.copy_(reg_bias)
+            else:
+                nn.init.normal_(self.out.weight, std=0.01)
+                self.out.bias[0] = heat_bias
+                self.out.bias[1:5] = reg_bias
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         f4 = self.s4(self.stem(x))
@@ -97,6 +109,8 @@ class TinyCenterNet(nn.Module):
         p = self.lat16(f16)
         p = self.td8(F.interpolate(p, scale_factor=2.0, mode="nearest") + self.lat8(f8))
         p = self.td4(F.interpolate(p, scale_factor=2.0, mode="nearest") + self.lat4(f4))
+        if self.config.reg_branch:
+            return torch.cat([self.heat_out(p), self.reg_out(self.reg(p))], dim=1)
         return self.out(p)
 
 

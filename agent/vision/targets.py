@@ -13,8 +13,8 @@ def encode(boxes: np.ndarray, out_h: int, out_w: int, stride: int) -> tuple[np.n
     """xyxy pixel boxes -> heat (1, h, w), box targets (4, h, w) as xyxy pixels, box weights (1, h, w).
 
     The heat map is 1 at the cell holding each box centre, with a Gaussian around it whose width grows
-    with the box; the box is regressed from every cell of that Gaussian above 0.3 (at least the 3x3
-    around the centre), so a peak landing one cell off still decodes the right box.
+    with the box; the box is regressed from the centre cell and its 3x3 ring, so a peak landing one
+    cell off still decodes the right box.
     """
     heat = np.zeros((out_h, out_w), np.float32)
     box_t = np.zeros((4, out_h, out_w), np.float32)
@@ -29,10 +29,10 @@ def encode(boxes: np.ndarray, out_h: int, out_w: int, stride: int) -> tuple[np.n
         sigma = max(0.5, 0.12 * math.sqrt(bw * bh) / stride)
         g = np.exp(-((xs - j) ** 2 + (ys - i) ** 2) / (2 * sigma * sigma)).astype(np.float32)
         np.maximum(heat, g, out=heat)
-        w_obj = np.where(g > 0.3, g, 0.0).astype(np.float32)
-        w_obj[max(i - 1, 0) : i + 2, max(j - 1, 0) : j + 2] = np.maximum(
-            w_obj[max(i - 1, 0) : i + 2, max(j - 1, 0) : j + 2], 0.5
-        )
+        # the box is regressed at the centre cell and its 3x3 ring only: a peak lands there, and a
+        # wider region asked the small head for offsets of several cells (measured: slower to fit)
+        w_obj = np.zeros((out_h, out_w), np.float32)
+        w_obj[max(i - 1, 0) : i + 2, max(j - 1, 0) : j + 2] = 0.5
         w_obj[i, j] = 1.0
         take = w_obj > weight  # a cell belongs to the box that weighs most there
         weight[take] = w_obj[take]
@@ -84,3 +84,21 @@ def giou_loss(pred: torch.Tensor, target: torch.Tensor, weight: torch.Tensor) ->
     enclose = ((ex1 - ex0) * (ey1 - ey0)).clamp(min=1e-6)
     giou = iou - (enclose - union) / enclose
     return ((1 - giou) * wgt).sum() / wgt.sum().clamp(min=1e-6)
+
+
+def l1_loss(out: torch.Tensor, target: torch.Tensor, weight: torch.Tensor, stride: int) -> torch.Tensor:
+    """CenterNet's direct L1 on (offset x, offset y, log w, log h) at the weighted cells: steady gradients
+    for the size head from the first step (GIoU's are weak while the boxes barely overlap)."""
+    m = weight[:, 0] > 0
+    if not bool(m.any()):
+        return out.sum() * 0.0
+    n, _, h, w = out.shape
+    jj = torch.arange(w, dtype=out.dtype).view(1, 1, w).expand(n, h, w)
+    ii = torch.arange(h, dtype=out.dtype).view(1, h, 1).expand(n, h, w)
+    x0, y0, x1, y1 = target[:, 0], target[:, 1], target[:, 2], target[:, 3]
+    t = torch.stack([(x0 + x1) / (2 * stride) - jj, (y0 + y1) / (2 * stride) - ii,
+                     torch.log((x1 - x0).clamp(min=0.25) / stride), torch.log((y1 - y0).clamp(min=0.25) / stride)], 1)
+    p = out[:, 1:5].permute(0, 2, 3, 1)[m]
+    t = t.permute(0, 2, 3, 1)[m]
+    wgt = weight[:, 0][m]
+    return ((p - t).abs().sum(dim=1) * wgt).sum() / wgt.sum().clamp(min=1e-6)

@@ -35,7 +35,9 @@ class TrainConfig:
     warmup_epochs: float = 1.0
     seed: int = 0
     threads: int = 1  # measured: 2 threads on 2 shared cores run ~9x slower (OpenMP spin-waits)
-    box_weight: float = 2.0
+    box_weight: float = 2.0  # GIoU
+    l1_weight: float = 1.0  # L1 on offset + log size
+    val_images: int = 500  # per-epoch metrics on this many val images (all of them for the final tuning)
     max_train_images: int | None = None
     init: Path | None = None  # start from these weights (a .pt from an earlier run) instead of scratch
     score_threshold: float = 0.3  # used for per-epoch metrics; the exported one is tuned on val
@@ -127,12 +129,13 @@ def make_batch(cache: ImageCache, samples: list[Sample], idx: np.ndarray, cfg: T
     return x, torch.from_numpy(heat), torch.from_numpy(box_t), torch.from_numpy(wgt)
 
 
-def predict_maps(model: TinyCenterNet, cache: ImageCache, batch: int = 64) -> np.ndarray:
+def predict_maps(model: TinyCenterNet, cache: ImageCache, batch: int = 64, limit: int | None = None) -> np.ndarray:
     model.eval()
     outs = []
+    n = len(cache.images) if limit is None else min(limit, len(cache.images))
     with torch.inference_mode():
-        for s in range(0, len(cache.images), batch):
-            x = torch.from_numpy(cache.images[s : s + batch]).permute(0, 3, 1, 2).float().div_(255.0)
+        for s in range(0, n, batch):
+            x = torch.from_numpy(cache.images[s : min(s + batch, n)]).permute(0, 3, 1, 2).float().div_(255.0)
             x = x.contiguous(memory_format=torch.channels_last)
             outs.append(model(x).numpy())
     return np.concatenate(outs)
@@ -173,6 +176,8 @@ def train(cfg: TrainConfig) -> dict:
     # nor clean negatives: left out of training and scoring
     train_s = [s for s in load_split(cfg.data, "train") if not s.ambiguous]
     val_s = [s for s in load_split(cfg.data, "val") if not s.ambiguous]
+    # a fixed shuffle, so the per-epoch subset spans every validation scene
+    val_s = [val_s[k] for k in np.random.default_rng(12345).permutation(len(val_s))]
     if cfg.max_train_images:
         train_s = train_s[: cfg.max_train_images]
     t_load = time.perf_counter()
@@ -208,7 +213,8 @@ def train(cfg: TrainConfig) -> dict:
             out = model(x)
             l_heat = targets.focal_loss(out[:, :1], heat)
             l_box = targets.giou_loss(targets.decode_boxes(out, STRIDE), box_t, wgt)
-            loss = l_heat + cfg.box_weight * l_box
+            l_l1 = targets.l1_loss(out, box_t, wgt, STRIDE)
+            loss = l_heat + cfg.box_weight * l_box + cfg.l1_weight * l_l1
             opt.zero_grad(set_to_none=True)
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), 10.0)
@@ -217,8 +223,8 @@ def train(cfg: TrainConfig) -> dict:
             run_heat = 0.9 * run_heat + 0.1 * float(l_heat) if b else float(l_heat)
             run_box = 0.9 * run_box + 0.1 * float(l_box) if b else float(l_box)
             bar.set_postfix(heat=f"{run_heat:.3f}", box=f"{run_box:.3f}")
-        maps = predict_maps(model, val_c)
-        rep = score_maps(maps, val_s, cfg.score_threshold)
+        maps = predict_maps(model, val_c, limit=cfg.val_images)
+        rep = score_maps(maps, val_s[: len(maps)], cfg.score_threshold)
         c: Counts = rep.overall
         f1 = 2 * c.precision * c.recall / max(c.precision + c.recall, 1e-9)
         key = f1 + 0.1 * c.mean_iou  # ties on F1 go to tighter boxes
