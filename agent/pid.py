@@ -17,8 +17,9 @@ clamped (anti-windup) to +-integral_limit in action units. Derivatives are of th
 
 Box lost: lateral and vertical 0, forward at ``lost_forward`` x the last (non-negative) forward
 command (coast on after the intruder rather than stop and let it escape), and yaw at ``search_yaw``
-in the direction the box was last seen (the sign of the last non-zero e_x; clockwise if never seen)
-- the intruder most likely left the view on that side. The PID states are reset so a
+towards the side the box left by: the side of the newest box still in the 5-step stack, else the way
+the heading is already turning (from the stack's yaw), else the last side seen (clockwise if never
+seen) - the intruder most likely left the view on that side. The PID states are reset so a
 re-acquisition starts clean.
 
 Tuning (closed loop, tracker mode, missions/paper.yaml, default ``ActionScale``: 8 m/s forward,
@@ -100,11 +101,27 @@ class PidPolicy:
         for pid in (self._yaw, self._vertical, self._forward):
             pid.reset()
 
+    def _search_direction(self, rows: np.ndarray) -> float:
+        """Which way to turn while lost, read from the observation stack where it can be: the side of
+        the newest box still in the stack, else the way the heading is turning (yaw is row index 7, in
+        units of pi), else the remembered side. Reading it from the stack makes the search a function
+        of the observation (a network can clone it, ``chase train --demo-episodes``)."""
+        for row in rows[-2::-1]:
+            old = decode_box(row)
+            if old is not None:
+                e_x = 2.0 * (box_centre(old)[0] - 0.5)
+                return math.copysign(1.0, e_x) if e_x != 0.0 else self.last_direction
+        turn = float(rows[-1, 7] - rows[-2, 7]) if len(rows) > 1 else 0.0
+        turn = (turn + 1.0) % 2.0 - 1.0  # wrap the heading difference to [-1, 1)
+        return math.copysign(1.0, turn) if abs(turn) > 1e-3 else self.last_direction
+
     def act(self, obs_stack: np.ndarray) -> np.ndarray:
         g = self.gains
-        box = decode_box(np.asarray(obs_stack, dtype=np.float32).reshape(-1, STEP_SIZE)[-1])
+        rows = np.asarray(obs_stack, dtype=np.float32).reshape(-1, STEP_SIZE)
+        box = decode_box(rows[-1])
         if box is None:
             self._reset_pids()
+            self.last_direction = self._search_direction(rows)
             forward = g.lost_forward * max(self.last_forward, 0.0)
             return np.array([forward, 0.0, 0.0, g.search_yaw * self.last_direction], dtype=np.float32)
 
