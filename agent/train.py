@@ -196,7 +196,8 @@ def run(args: argparse.Namespace) -> int:
     start_episode = agent.episodes
     if args.resume:
         _truncate_csv(run_dir / TRAIN_CSV, start_episode)
-    if start_episode >= args.episodes:
+    fresh_demos = args.demo_episodes > 0 and not args.resume  # --episodes 0 then writes the cloned policy
+    if start_episode >= args.episodes and not fresh_demos:
         log.info("already trained %d of %d episodes", start_episode, args.episodes)
         return 0
     env_cfg = env_config_from_args(args, args.connect or "")
@@ -224,7 +225,7 @@ def run(args: argparse.Namespace) -> int:
     started = time.monotonic()
     wall_offset = float(agent.metadata.get("wall_s", 0.0))
     with open_env(args, run_dir, env_cfg) as env, CsvLogger(run_dir / TRAIN_CSV, TRAIN_COLUMNS) as csv_log:
-        if not args.resume and args.demo_episodes > 0:
+        if fresh_demos:
             agent.metadata["demonstrations"] = prepare_from_demonstrations(env, agent, args)
             agent.save(run_dir / CHECKPOINT, replay=not args.no_replay_save)
         bar = tqdm(total=args.episodes, initial=start_episode, unit="ep", disable=args.no_progress,

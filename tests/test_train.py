@@ -143,3 +143,10 @@ def test_bc_pretraining_clones_the_demonstrator_and_the_bc_weight_decays() -> No
     assert np.isfinite(m["actor_loss"]) and agent.bc_weight_now() == 1.0
     m = agent.update(agent.replay.sample(32), update_actor=False)
     assert np.isnan(m["actor_loss"]) and agent.updates == 5  # critic warm-up does not count as an update
+
+
+def test_zero_episodes_with_demonstrations_writes_the_cloned_policy(sim_url, tmp_path) -> None:
+    out = tmp_path / "run"
+    assert _train(sim_url, out, 0, "--demo-episodes", "1", "--bc-pretrain-steps", "5") == 0
+    final = DDPG.load(out / "final.pt")
+    assert final.episodes == 0 and final.updates == 0 and final.metadata["demonstrations"]["demo_episodes"] == 1
