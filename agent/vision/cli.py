@@ -35,6 +35,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     e.add_argument("--backend", choices=("opencv", "torch"), default="opencv")
     e.add_argument("--score-threshold", type=float, default=None)
     e.add_argument("--max-images", type=int, default=None)
+    e.add_argument("--max-detections", type=int, default=None, help="boxes kept per frame (default: the detector's)")
     e.add_argument("--fps-seconds", type=float, default=3.0, help="time spent measuring frames/s (0: skip)")
     e.add_argument("--json", type=Path, default=None, help="write the figures here")
 
@@ -73,7 +74,8 @@ def _eval(args: argparse.Namespace) -> int:
     else:
         from agent.vision.cnn_detector import CnnDetector
 
-        det = CnnDetector(args.weights, backend=args.backend, score_threshold=args.score_threshold)
+        kw = {} if args.max_detections is None else {"max_detections": args.max_detections}
+        det = CnnDetector(args.weights, backend=args.backend, score_threshold=args.score_threshold, **kw)
         trained_on = _trained_on(det.path)
         if trained_on and Path(trained_on).resolve() == args.data.resolve():
             log.warning("%s is the dataset these weights were trained on: use a held-out set", args.data)
