@@ -28,6 +28,7 @@ class ModelInfo:
     height: int = 240
     stride: int = 4
     score_threshold: float = 0.3
+    max_detections: int = 1  # one intruder: the best box only (fewer false alarms, measured)
     net: dict | None = None  # NetConfig fields, for the torch backend
 
     @classmethod
@@ -37,11 +38,13 @@ class ModelInfo:
             log.warning("no %s next to the model; assuming 320x240 stride 4", side.name)
             return cls()
         data = json.loads(side.read_text())
-        return cls(**{k: data[k] for k in ("width", "height", "stride", "score_threshold", "net") if k in data})
+        return cls(**{k: data[k] for k in ("width", "height", "stride", "score_threshold", "max_detections", "net")
+                      if k in data})
 
 
 class CnnDetector:
-    """Single-class detector; ``detect(rgb)`` returns at most ``max_detections`` boxes, best first.
+    """Single-class detector; ``detect(rgb)`` returns at most ``max_detections`` boxes, best first
+    (default from the sidecar JSON: 1, the single intruder the chase is about).
 
     backend "opencv" runs the ONNX file through cv2.dnn; "torch" runs the .pt checkpoint beside it
     with BatchNorm folded (both measured by bench/bench_detector.py; OpenCV DNN is ~2x faster on one
@@ -55,7 +58,7 @@ class CnnDetector:
         backend: str = "opencv",
         score_threshold: float | None = None,
         nms_iou: float = 0.5,
-        max_detections: int = 5,
+        max_detections: int | None = None,
     ):
         path = Path(weights) if weights is not None else DEFAULT_WEIGHTS
         if path.suffix == ".pt":
@@ -66,7 +69,7 @@ class CnnDetector:
         self.info = ModelInfo.load(path)
         self.score_threshold = self.info.score_threshold if score_threshold is None else float(score_threshold)
         self.nms_iou = nms_iou
-        self.max_detections = max_detections
+        self.max_detections = self.info.max_detections if max_detections is None else int(max_detections)
         self.backend = backend
         if backend == "opencv":
             self._net = cv2.dnn.readNetFromONNX(str(path))

@@ -41,6 +41,7 @@ class TrainConfig:
     max_train_images: int | None = None
     init: Path | None = None  # start from these weights (a .pt from an earlier run) instead of scratch
     score_threshold: float = 0.3  # used for per-epoch metrics; the exported one is tuned on val
+    max_detections: int = 1  # boxes per frame at inference (one intruder), for metrics and tuning
     # Most of a frame is background: training on crops cuts the cost ~4x. Close (big) intruders and a
     # share of all frames still train on the full frame, for the context and the real image borders.
     crop: tuple[int, int] | None = (160, 128)  # (w, h), multiples of 16; None: full frames only
@@ -141,19 +142,19 @@ def predict_maps(model: TinyCenterNet, cache: ImageCache, batch: int = 64, limit
     return np.concatenate(outs)
 
 
-def score_maps(maps: np.ndarray, samples: list[Sample], threshold: float) -> Report:
+def score_maps(maps: np.ndarray, samples: list[Sample], threshold: float, max_detections: int = 1) -> Report:
     rep = Report()
     for m, s in zip(maps, samples):
-        boxes, scores = centernet_decode.decode(m, STRIDE, threshold)
+        boxes, scores = centernet_decode.decode(m, STRIDE, threshold, max_detections=max_detections)
         rep.add_frame(match(boxes, scores, s.boxes_px, 0.5, s.distances_m), frame_distance(s.distances_m, len(s.boxes_px)))
     return rep
 
 
-def tune_threshold(maps: np.ndarray, samples: list[Sample]) -> tuple[float, dict]:
+def tune_threshold(maps: np.ndarray, samples: list[Sample], max_detections: int = 1) -> tuple[float, dict]:
     """Pick the score threshold with the best F1 over all val frames (negatives included)."""
     best = (-1.0, 0.3, {})
     for t in (0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.6, 0.7):
-        c = score_maps(maps, samples, t).overall
+        c = score_maps(maps, samples, t, max_detections).overall
         f1 = 2 * c.precision * c.recall / max(c.precision + c.recall, 1e-9)
         if f1 > best[0] + 1e-9:
             best = (f1, t, {"threshold": t, "f1": f1, "precision": c.precision, "recall": c.recall})
@@ -224,7 +225,7 @@ def train(cfg: TrainConfig) -> dict:
             run_box = 0.9 * run_box + 0.1 * float(l_box) if b else float(l_box)
             bar.set_postfix(heat=f"{run_heat:.3f}", box=f"{run_box:.3f}")
         maps = predict_maps(model, val_c, limit=cfg.val_images)
-        rep = score_maps(maps, val_s[: len(maps)], cfg.score_threshold)
+        rep = score_maps(maps, val_s[: len(maps)], cfg.score_threshold, cfg.max_detections)
         c: Counts = rep.overall
         f1 = 2 * c.precision * c.recall / max(c.precision + c.recall, 1e-9)
         key = f1 + 0.1 * c.mean_iou  # ties on F1 go to tighter boxes
@@ -245,12 +246,12 @@ def train(cfg: TrainConfig) -> dict:
     ckpt = torch.load(cfg.out / "best.pt", weights_only=True)
     model.load_state_dict(ckpt["state_dict"])
     maps = predict_maps(model, val_c)
-    thr, tuned = tune_threshold(maps, val_s)
+    thr, tuned = tune_threshold(maps, val_s, cfg.max_detections)
     summary = {"best_epoch": best_epoch, "train_wall_s": wall, "train_images": len(train_s), "val_images": len(val_s),
-               "tuned_threshold": tuned, "val_at_threshold": score_maps(maps, val_s, thr).to_dict(),
+               "tuned_threshold": tuned, "val_at_threshold": score_maps(maps, val_s, thr, cfg.max_detections).to_dict(),
                "config": _jsonable(asdict(cfg))}
     (cfg.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    extra = {"trained_on": str(cfg.data), "train_images": len(train_s), "seed": cfg.seed, "epochs": cfg.epochs,
+    extra = {"max_detections": cfg.max_detections, "trained_on": str(cfg.data), "train_images": len(train_s), "seed": cfg.seed, "epochs": cfg.epochs,
              "best_epoch": best_epoch, "train_wall_s": round(wall, 1)}
     save_detector(model, cfg.out, width=w, height=h, score_threshold=thr, extra=extra)
     if cfg.export:
