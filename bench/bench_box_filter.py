@@ -44,15 +44,19 @@ def render_sequence(renderer, rng: np.random.Generator, frames: int, fps: float)
     for k in range(frames):
         t = k / fps
         roll, pitch, yaw = base.euler
-        chaser = Pose(base.position_ned, (roll + 0.05 * math.sin(2.1 * t), pitch + 0.04 * math.sin(1.3 * t), yaw + 0.08 * math.sin(0.7 * t)))
+        # looking a little up, the intruder kept in the upper image: mostly against sky and far hills
+        chaser = Pose(base.position_ned, (roll + 0.05 * math.sin(2.1 * t), 0.12 + 0.04 * math.sin(1.3 * t), yaw + 0.08 * math.sin(0.7 * t)))
         u = cam.cx + au * math.sin(w1 * t + p1)
-        v = cam.cy + av * math.sin(w2 * t + p2)
+        v = cam.cy - 20 + 0.8 * av * math.sin(w2 * t + p2)
         d = d0 * (1 + 0.35 * math.sin(w3 * t))
         intruder = intruder_at_pixel(cam, chaser, u, v, d, (0.1 * math.sin(t), 0.1 * math.cos(1.3 * t), 0.5 * t))
         f = renderer.render(chaser, intruder, t)
         box = f.truth.box_px if f.truth.in_view else None
         if box is not None and (box[2] - box[0] < 2 or box[3] - box[1] < 2):
             box = None
+        n, e, dn = intruder.position_ned
+        if box is not None and (dn > renderer.terrain_height(n, e) - 0.5 or renderer.occluded_fraction(chaser, intruder, t) > 0.5):
+            box = None  # under the ground or behind trees: scored as "not in view", as the dataset does
         out.append((f.rgb, box, f.truth.distance_m))
     return out
 
@@ -122,7 +126,7 @@ def main() -> int:
                     filt[k].append(o.box_px if o is not None else None)
         results[condition] = {"raw": score(raw, truths), **{f"filtered ({k})": score(v, truths) for k, v in filt.items()}}
     for condition, rows in results.items():
-        print(f"\n{condition}: {rows['raw']['frames']} frames with the intruder in view")
+        print(f"\n{condition}: {rows['raw']['frames']} frames with the intruder in view (of {args.sequences * args.frames})")
         print(f"{'':<24} {'hit rate':>9} {'mean IoU':>9} {'wrong box':>10} {'centre err px':>14}")
         for name, r in rows.items():
             ce = "-" if r["centre_err_px"] is None else f"{r['centre_err_px']:.2f}"
