@@ -36,8 +36,8 @@ def test_shipped_detector_loads_and_ignores_a_blank_sky(backend: str) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=False, reason="issue 4 open: the first shipped weights find ~24/36 held-out intruders "
-                   "(target 34/36); retraining is in progress")
+@pytest.mark.xfail(strict=False, reason="issue 4 open: the shipped weights find 25/36 held-out intruders "
+                   "(target 34/36); see agent/vision/MODEL_CARD.md")
 def test_shipped_detector_finds_the_intruder_in_held_out_renders() -> None:
     from flightsim.render.renderer import ChaseRenderer
     from flightsim.render.scene import SceneConfig

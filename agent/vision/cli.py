@@ -35,6 +35,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     e.add_argument("--backend", choices=("opencv", "torch"), default="opencv")
     e.add_argument("--score-threshold", type=float, default=None)
     e.add_argument("--max-images", type=int, default=None)
+    e.add_argument("--iou", type=float, default=0.5, help="IoU a detection needs to count as found (default 0.5)")
     e.add_argument("--max-detections", type=int, default=None, help="boxes kept per frame (default: the detector's)")
     e.add_argument("--fps-seconds", type=float, default=3.0, help="time spent measuring frames/s (0: skip)")
     e.add_argument("--json", type=Path, default=None, help="write the figures here")
@@ -82,7 +83,8 @@ def _eval(args: argparse.Namespace) -> int:
     samples = load_samples(args.data, args.split)
     if args.max_images:
         samples = samples[: args.max_images]
-    report = evaluate(det, samples).to_dict()
+    report = evaluate(det, samples, iou_threshold=args.iou).to_dict()
+    report["iou_threshold"] = args.iou
     if args.fps_seconds > 0:
         report["fps"] = measure_fps(det, [s.load_rgb() for s in samples[:50]], args.fps_seconds)
     else:
