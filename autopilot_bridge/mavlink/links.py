@@ -126,6 +126,12 @@ class Link:
 
     def close(self) -> None:
         self.closed = True
+        sock = getattr(self, "sock", None)  # every concrete link owns one socket
+        if sock is not None:
+            try:
+                sock.close()
+            except OSError:
+                pass
 
 
 class UdpLink(Link):
@@ -167,14 +173,6 @@ class UdpLink(Link):
             self.resync()
             out.extend(self.parse(data))
         return out
-
-    def close(self) -> None:
-        super().close()
-        try:
-            self.sock.close()
-        except OSError:
-            pass
-
 
 class TcpLink(Link):
     """One accepted TCP client; a queue that never grows past TCP_TX_LIMIT."""
@@ -224,14 +222,6 @@ class TcpLink(Link):
             budget -= len(data)
             out.extend(self.parse(data))
         return out
-
-    def close(self) -> None:
-        super().close()
-        try:
-            self.sock.close()
-        except OSError:
-            pass
-
 
 @dataclass(slots=True)
 class LinkConfig:
