@@ -6,7 +6,12 @@ Layout (what Ultralytics / YOLOv5 train on)::
     OUT/metadata.csv (per image: split, scene seed, true distance, visible/occluded fraction, box, poses)
 
 One label line per image with the intruder in view: ``0 cx cy w h`` normalised to 0..1; an empty
-file for an image without it. Images come in batches that share a scene (terrain, forest, light);
+file for an image without it. The label box is the bounding box of the intruder's pixels that the image
+shows: its segmentation mask minus what terrain, trees or cars hide, cut to the frame, warped with the
+image when augmented (pixel i spans [i, i+1)). Not the projected mesh: at range thin arms and rotor
+rims fall between pixel centres and are never drawn, so a mesh box is wider than anything to see.
+Unlabelled although in view (``labelled`` 0, ``visible_fraction`` > 0): fewer than ``MIN_BOX_PX``
+drawn pixels across or down, or more than ``MAX_OCCLUDED`` of the drawn pixels hidden. Images come in batches that share a scene (terrain, forest, light);
 the train/val split is by batch, so validation scenes are never seen in training.
 
 Deterministic for a seed: image ``i`` depends only on (seed, i) and its batch's scene seed, never on
@@ -31,13 +36,13 @@ import numpy as np
 log = logging.getLogger(__name__)
 
 CLASS_NAME = "drone"
-MIN_BOX_PX = 2.0  # smaller boxes are unlabelled: nothing a detector could learn from
+MIN_BOX_PX = 2.0  # pixel boxes narrower or lower than this are unlabelled: nothing a detector could learn from
 MAX_OCCLUDED = 0.6  # views where trees/terrain hide more of the intruder than this are redrawn
 REDRAWS = 8
 
 METADATA_FIELDS = [
     "index", "split", "file", "labelled", "scene_seed", "time_s", "distance_m", "visible_fraction",
-    "occluded_fraction", "x0", "y0", "x1", "y1", "aug_angle_deg", "aug_scale",
+    "occluded_fraction", "visible_px", "x0", "y0", "x1", "y1", "aug_angle_deg", "aug_scale",
     "chaser_n", "chaser_e", "chaser_d", "chaser_roll", "chaser_pitch", "chaser_yaw",
     "intruder_n", "intruder_e", "intruder_d", "intruder_roll", "intruder_pitch", "intruder_yaw",
 ]
@@ -155,6 +160,7 @@ def render_example(renderer, aug, cfg: DatasetConfig, index: int) -> tuple[np.nd
     """Image ``index`` of the current scene: (H, W, 3) uint8 and its metadata row (label included)."""
     from flightsim.render.augment import affine, apply_points, warp
     from flightsim.render.camera import camera_pose
+    from flightsim.render.renderer import occluded_share
     from flightsim.render.truth import box_from_points
     from flightsim.render.views import (ViewConfig, intruder_at_pixel, intruder_attitude, sample_chaser, sample_distance,
                                         sample_hidden_intruder, sample_target_pixel)
@@ -193,18 +199,23 @@ def render_example(renderer, aug, cfg: DatasetConfig, index: int) -> tuple[np.nd
             continue
         if truth.in_view:
             rgb_canvas, scene_z = renderer.render_depth(chaser, intruder, time_s, raw=True)
-            occluded = renderer.occluded_fraction(chaser, intruder, time_s, scene_z)
+            drawn, visible = renderer.intruder_pixels(chaser, intruder, time_s, scene_z)
+            occluded = occluded_share(drawn, visible)
         else:
             rgb_canvas, occluded = renderer.render(chaser, intruder, time_s).rgb, 0.0
+            visible = None
         if occluded <= MAX_OCCLUDED or attempt == REDRAWS - 1:
             break
     rgb = warp(rgb_canvas, M, out, identity_crop=not augmented)
-    box = truth.box_px
-    labelled = bool(truth.in_view and box[2] - box[0] >= MIN_BOX_PX and box[3] - box[1] >= MIN_BOX_PX
-                    and occluded <= MAX_OCCLUDED)
+    shown = None if visible is None else warp_mask(visible, M, out, identity_crop=not augmented)
+    box = pixel_box(shown)
+    n_px = 0 if shown is None else int(shown.sum())
+    labelled = bool(truth.in_view and box is not None and box[2] - box[0] >= MIN_BOX_PX
+                    and box[3] - box[1] >= MIN_BOX_PX and occluded <= MAX_OCCLUDED)
     row = {
         "index": index, "labelled": int(labelled), "time_s": round(time_s, 4), "distance_m": round(distance, 4),
         "visible_fraction": round(truth.visible_fraction, 4), "occluded_fraction": round(occluded, 4),
+        "visible_px": n_px,
         "x0": "", "y0": "", "x1": "", "y1": "", "aug_angle_deg": round(angle, 3), "aug_scale": round(scale, 4),
     }
     if labelled:
@@ -215,6 +226,23 @@ def render_example(renderer, aug, cfg: DatasetConfig, index: int) -> tuple[np.nd
         for k, v in zip(("roll", "pitch", "yaw"), pose.euler):
             row[f"{who}_{k}"] = round(float(v), 5)
     return rgb, row
+
+
+def warp_mask(mask: np.ndarray, M: np.ndarray, out: tuple[int, int], *, identity_crop: bool) -> np.ndarray:
+    """A canvas mask taken to the output image the same way the colour image is (bilinear, then > 50 %)."""
+    from flightsim.render.augment import warp
+
+    return warp(mask.astype(np.uint8) * 255, M, out, identity_crop=identity_crop) > 127
+
+
+def pixel_box(mask: np.ndarray | None) -> tuple[float, float, float, float] | None:
+    """Bounds (x0, y0, x1, y1) of a mask's set pixels in continuous coordinates; None if none set."""
+    if mask is None:
+        return None
+    ys, xs = np.nonzero(mask)
+    if len(xs) == 0:
+        return None
+    return float(xs.min()), float(ys.min()), float(xs.max() + 1), float(ys.max() + 1)
 
 
 def yolo_line(row: dict, cfg: DatasetConfig) -> str:

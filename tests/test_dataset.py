@@ -64,44 +64,59 @@ def test_reproducible_for_a_seed(dataset: Path, tmp_path: Path) -> None:
     assert _files(dataset) != _files(tmp_path / "c")
 
 
-def test_labels_agree_with_the_ground_truth(dataset: Path) -> None:
-    from flightsim.render.augment import AugmentConfig, affine, canvas_size, warp
-    from flightsim.render.camera import CameraConfig
-    from flightsim.render.renderer import ChaseRenderer
+def test_labels_are_the_drawn_pixels_inside_the_projected_box(dataset: Path) -> None:
+    """A label is the bounding box of the intruder's pixels the image shows (segmentation mask minus what
+    is hidden, warped with the image), and lies inside the projected-mesh box; unlabelled views draw
+    too little or hide too much."""
+    from flightsim.dataset import MAX_OCCLUDED, MIN_BOX_PX, pixel_box, warp_mask
+    from flightsim.render.augment import AugmentConfig, affine, apply_points, canvas_size
+    from flightsim.render.camera import CameraConfig, camera_pose
+    from flightsim.render.renderer import ChaseRenderer, occluded_share
     from flightsim.render.scene import SceneConfig
+    from flightsim.render.truth import box_from_points
     from flightsim.state import Pose
 
     out_cam = CameraConfig(width=W, height=H)
     aug = AugmentConfig(probability=0.5)
     canvas = out_cam.scaled_canvas(*canvas_size(W, H, aug))
     renderer = ChaseRenderer(SceneConfig(seed=0, n_trees=300), canvas)
-    checked = 0
+    labelled = 0
     for r in _rows(dataset):
+        renderer.set_scene(int(r["scene_seed"]))  # the occluders are the scene's
         pose = lambda who: Pose(tuple(float(r[f"{who}_{k}"]) for k in "ned"),  # noqa: E731
                                 tuple(float(r[f"{who}_{k}"]) for k in ("roll", "pitch", "yaw")))
         chaser, intruder = pose("chaser"), pose("intruder")
         label = (dataset / "labels" / r["split"] / (Path(r["file"]).stem + ".txt")).read_text().split()
         angle, scale = float(r["aug_angle_deg"]), float(r["aug_scale"])
-        if angle == 0.0 and scale == 1.0:
-            # Un-augmented: the label is the output camera's truth for the recorded poses.
-            truth = renderer.projector.truth(out_cam, chaser, intruder)
-            if not label:
-                assert not truth.in_view or r["labelled"] == "0"
-                continue
-            cx, cy, w, h = truth.normalised(W, H)
-            assert [float(v) for v in label[1:]] == pytest.approx([cx, cy, w, h], abs=2e-5)
-            assert float(r["distance_m"]) == pytest.approx(truth.distance_m, abs=1e-3)
-        elif label:
-            # Augmented: the intruder's pixels, warped the same way, lie inside the label.
-            mask = renderer.segmentation(chaser, intruder).astype(np.uint8) * 255
-            warped = warp(mask, affine((canvas.width, canvas.height), (W, H), angle, scale), (W, H), identity_crop=False) > 127
-            ys, xs = np.nonzero(warped)
-            _, cx, cy, w, h = (float(v) for v in label)
-            if len(xs):
-                assert xs.min() + 0.5 >= (cx - w / 2) * W - 1.0 and xs.max() + 0.5 <= (cx + w / 2) * W + 1.0
-                assert ys.min() + 0.5 >= (cy - h / 2) * H - 1.0 and ys.max() + 0.5 <= (cy + h / 2) * H + 1.0
-        checked += 1
-    assert checked >= 8
+        plain = angle == 0.0 and scale == 1.0
+        M = affine((canvas.width, canvas.height), (W, H), angle, scale)
+        cam = camera_pose(canvas, chaser)
+        mesh = box_from_points(apply_points(M, renderer.projector.silhouette_points(canvas, cam, intruder)), W, H, 0.0)
+        if plain:
+            assert float(r["distance_m"]) == pytest.approx(renderer.projector.truth(out_cam, chaser, intruder).distance_m, abs=1e-3)
+        if not mesh.in_view:
+            assert not label and r["labelled"] == "0"
+            continue
+        drawn, visible = renderer.intruder_pixels(chaser, intruder, float(r["time_s"]))
+        shown = warp_mask(visible, M, (W, H), identity_crop=plain)
+        box = pixel_box(shown)
+        # the metadata rounds the poses (0.1 mm, 1e-5 rad): re-rendered edges may move a pixel
+        assert int(r["visible_px"]) == pytest.approx(int(shown.sum()), abs=max(2, 0.05 * int(shown.sum())))
+        if not label:
+            assert r["labelled"] == "0"
+            assert (box is None or min(box[2] - box[0], box[3] - box[1]) < MIN_BOX_PX
+                    or occluded_share(drawn, visible) > MAX_OCCLUDED)
+            continue
+        _, cx, cy, w, h = (float(v) for v in label)
+        x0, y0, x1, y1 = (cx - w / 2) * W, (cy - h / 2) * H, (cx + w / 2) * W, (cy + h / 2) * H
+        assert [x0, y0, x1, y1] == pytest.approx(box, abs=1.0)
+        assert all(abs(v - round(v)) < 1e-3 for v in (x0, y0, x1, y1))  # whole pixels: a pixel box
+        assert w * W >= MIN_BOX_PX and h * H >= MIN_BOX_PX
+        # Drawn pixels never lie outside the projected mesh (give a pixel for rasterisation/warping).
+        mx0, my0, mx1, my1 = mesh.box_px
+        assert box[0] >= mx0 - 1 and box[1] >= my0 - 1 and box[2] <= mx1 + 1 and box[3] <= my1 + 1
+        labelled += 1
+    assert labelled >= 8
 
 
 def test_distances_and_empties_are_spread(tmp_path: Path) -> None:

@@ -186,21 +186,36 @@ class ChaseRenderer:
             self._intruder_seg.mesh.is_visible = False
         return rgb[..., 0] > 127, z
 
-    def occluded_fraction(self, chaser: Pose, intruder: Pose, time_s: float, scene_z: np.ndarray | None = None) -> float:
-        """Share of the intruder's pixels hidden behind terrain, trees or cars (0 when none drawn).
+    def intruder_pixels(self, chaser: Pose, intruder: Pose, time_s: float,
+                        scene_z: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(drawn, visible): (H, W) bool masks of the pixels the intruder covers when drawn alone, and
+        of those not hidden behind terrain, trees or cars (what the camera image actually shows of it).
 
         ``scene_z``: the raw depth buffer of the full frame (``render_depth(..., raw=True)``) if at hand."""
         if scene_z is None:
             _, scene_z = self.render_depth(chaser, intruder, time_s, raw=True)
-        mask, own_z = self.segmentation_depth(chaser, intruder)
-        drawn = int(mask.sum())
-        if drawn == 0:
-            return 0.0
-        n, f = self.camera.znear_m, self.camera.zfar_m
-        scene_m = gl.linear_depth(scene_z[mask], n, f)
-        own_m = gl.linear_depth(own_z[mask], n, f)
-        hidden = scene_m < own_m - 0.05  # something else is in front of the intruder's surface there
-        return float(hidden.sum()) / drawn
+        drawn, own_z = self.segmentation_depth(chaser, intruder)
+        visible = drawn.copy()
+        if drawn.any():
+            n, f = self.camera.znear_m, self.camera.zfar_m
+            scene_m = gl.linear_depth(scene_z[drawn], n, f)
+            own_m = gl.linear_depth(own_z[drawn], n, f)
+            # something else in front of the intruder's surface there (5 cm: depth-buffer precision)
+            visible[drawn] = ~(scene_m < own_m - 0.05)
+        return drawn, visible
+
+    def occluded_fraction(self, chaser: Pose, intruder: Pose, time_s: float, scene_z: np.ndarray | None = None) -> float:
+        """Share of the intruder's pixels hidden behind terrain, trees or cars (0 when none drawn).
+
+        ``scene_z``: the raw depth buffer of the full frame (``render_depth(..., raw=True)``) if at hand."""
+        drawn, visible = self.intruder_pixels(chaser, intruder, time_s, scene_z)
+        return occluded_share(drawn, visible)
 
     def _context(self) -> gl.FastOffscreenRenderer:
         return gl.shared_offscreen(self.camera.width, self.camera.height)
+
+
+def occluded_share(drawn: np.ndarray, visible: np.ndarray) -> float:
+    """Hidden share of the drawn intruder pixels (0 when none drawn)."""
+    n = int(drawn.sum())
+    return 0.0 if n == 0 else float((drawn & ~visible).sum()) / n
