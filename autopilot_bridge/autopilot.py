@@ -159,6 +159,11 @@ class Autopilot:
     # ============================================================================================
     # per-step entry point
     # ============================================================================================
+    @property
+    def outer_due(self) -> bool:
+        """True when the next ``update`` runs the outer loop, the only place setpoints are read."""
+        return self._tick <= 1
+
     def update(self, now_s: float) -> np.ndarray:
         """One physics step: returns the four motor commands (0..1, Quad-X order)."""
         if now_s < self.now - 1e-9:

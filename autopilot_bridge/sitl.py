@@ -357,7 +357,7 @@ class Sitl:
 
 
 class MissionDriver:
-    """Step hook: feeds the mission player's setpoint to the intruder's GUIDED API every step.
+    """Step hook: feeds the mission player's setpoint to the intruder's GUIDED API each outer loop.
 
     It drives only while the intruder is armed, airborne and in GUIDED (as a companion computer
     would), so a fresh boot on the ground stays there.
@@ -366,7 +366,9 @@ class MissionDriver:
     def before_step(self, sitl: Sitl, t: float) -> None:
         player = sitl.player
         ap = sitl.autopilots["intruder"]
-        if player is None or not ap.armed or ap.land_complete or not ap.in_guided_mode():
+        # The position controller reads its target only in the outer loop (50 Hz): a setpoint written
+        # on the other physics steps would be overwritten unread (and cost ~30 % of a lockstep step).
+        if player is None or not ap.outer_due or not ap.armed or ap.land_complete or not ap.in_guided_mode():
             return
         sp = player.update(t, sitl.world.vehicles["intruder"].state, sitl.world.vehicles["chaser"].state)
         from autopilot_bridge.modes import YawRequest
