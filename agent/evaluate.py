@@ -15,11 +15,16 @@ starts and intruder speeds.
 ``--endurance N``: one episode of up to N steps (it still ends if the intruder is lost for 50 steps),
 writing ``endurance_steps.csv`` per step (align/track rewards, positions) for the paper's figure.
 ``--out RUN`` writes ``eval.csv`` and ``eval_steps.csv`` (``agent.logging_utils``).
+
+``--workers N`` flies the episodes on N simulators at once (one process and one SITL each, instances
+``-I`` to ``-I`` + N - 1): lockstep makes each episode depend only on its seed, so the summary is the
+serial one, about N times sooner where N cores are free. Rows of ``eval.csv`` are in completion order.
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import logging
 import math
@@ -27,13 +32,14 @@ import sys
 import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
 from agent import mavlink_numbers as wc
 from agent.action import ActionScale
 from agent.config import add_env_arguments, detector_problem, env_config_from_args, open_env
+from agent.env import EnvConfig
 from agent.logging_utils import (ENDURANCE_STEPS_CSV, EVAL_COLUMNS, EVAL_CSV, EVAL_STEPS_CSV, STEP_COLUMNS,
                                  CsvLogger)
 
@@ -166,6 +172,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=None, help="run folder for eval.csv / eval_steps.csv")
     parser.add_argument("--endurance", type=int, default=None, metavar="STEPS",
                         help="one endurance episode of up to STEPS steps instead (writes endurance_steps.csv)")
+    parser.add_argument("--workers", type=int, default=1,
+                        help="fly the episodes on N simulators at once, each in its own process with its own "
+                             "SITL on instance -I + k (same results as one; use up to the number of cores)")
     parser.add_argument("--no-progress", action="store_true")
     add_env_arguments(parser)
 
@@ -180,67 +189,175 @@ def load_policy_and_settings(spec: str, args: argparse.Namespace) -> tuple[Any, 
     return policy, scale
 
 
-def run(args: argparse.Namespace) -> int:
-    from agent.policy import PolicyNotFound
-
-    try:
-        policy, trained_scale = load_policy_and_settings(args.policy, args)
-    except (PolicyNotFound, ValueError) as exc:
-        log.error("%s", exc)
-        return 2
-    endurance = args.endurance is not None
-    steps = args.endurance if endurance else args.max_steps
+def _eval_config(args: argparse.Namespace, trained_scale: ActionScale | None, steps: int) -> EnvConfig:
     cfg = env_config_from_args(args, args.connect or "")
     cfg.reward = replace(cfg.reward, max_steps=steps)
     if trained_scale is not None and args.action_scale == "default" and trained_scale != cfg.action_scale:
         log.info("using the action scale the policy was trained with: %s", trained_scale)
         cfg.action_scale = trained_scale
-    value_fn = None
+    return cfg
+
+
+def _value_fn(policy: Any) -> Any:
     if hasattr(policy, "agent"):
-        value_fn = lambda o, a, r: policy.agent.episode_value_error(o, a, r)  # noqa: E731
+        return lambda o, a, r: policy.agent.episode_value_error(o, a, r)
+    return None
+
+
+def fly_episodes(args: argparse.Namespace, policy: Any, cfg: EnvConfig, episodes: list[int],
+                 folder: Path | None, report: Callable[[int, EpisodeResult], None], *,
+                 endurance: bool = False) -> None:
+    """Fly the 0-based ``episodes`` on one simulator; ``report(i, result)`` after each."""
+    step_log = None
+    with open_env(args, folder, cfg) as env:
+        try:
+            if folder is not None or endurance:
+                step_log = CsvLogger((folder or Path(".")) / (ENDURANCE_STEPS_CSV if endurance else EVAL_STEPS_CSV),
+                                     STEP_COLUMNS)
+            value_fn = _value_fn(policy)
+            for i in episodes:
+                report(i, run_episode(env, policy, eval_seed(args.seed, i), episode=i + 1, step_log=step_log,
+                                      value_fn=value_fn))
+        finally:
+            if step_log is not None:
+                step_log.close()
+
+
+def _worker_main(args: argparse.Namespace, worker: int, episodes: list[int], queue: Any) -> None:
+    """One ``--workers`` process: its own SITL (instance ``-I`` + worker), a share of the episodes."""
+    logging.basicConfig(level=logging.WARNING, format=f"worker {worker}: %(levelname)s %(name)s: %(message)s")
+    try:
+        args = argparse.Namespace(**{**vars(args), "instance": args.instance + worker})
+        policy, trained_scale = load_policy_and_settings(args.policy, args)
+        cfg = _eval_config(args, trained_scale, args.max_steps)
+        folder = args.out / f"worker-{worker}" if args.out is not None else None
+        fly_episodes(args, policy, cfg, episodes, folder, lambda i, res: queue.put(("result", i, res)))
+        queue.put(("done", worker, None))
+    except BaseException as exc:  # noqa: BLE001 - the parent must hear of any end
+        queue.put(("error", worker, f"{type(exc).__name__}: {exc}"))
+
+
+def _run_parallel(args: argparse.Namespace, report: Callable[[int, EpisodeResult], None]) -> str | None:
+    """Spread the episodes over ``--workers`` processes (episode i -> worker i mod N); None or the error.
+
+    Episode i's seed does not depend on who flies it, and a lockstep episode is deterministic for its
+    seed, so the results equal a serial run's.
+    """
+    import multiprocessing as mp
+
+    n = args.workers
+    ctx = mp.get_context("spawn")  # torch, EGL and sockets do not survive a fork
+    queue = ctx.Queue()
+    shares = [list(range(w, args.episodes, n)) for w in range(n)]
+    procs = [ctx.Process(target=_worker_main, args=(args, w, shares[w], queue), daemon=True)
+             for w in range(n) if shares[w]]
+    for p in procs:
+        p.start()
+    running, error = len(procs), None
+    try:
+        while running:
+            try:
+                kind, who, payload = queue.get(timeout=5.0)
+            except Exception:  # noqa: BLE001 - queue.Empty: check that nobody died silently
+                dead = [p for p in procs if p.exitcode not in (None, 0)]
+                if dead:
+                    error = f"worker exited with code {dead[0].exitcode}"
+                    break
+                continue
+            if kind == "result":
+                report(who, payload)
+            elif kind == "done":
+                running -= 1
+            else:
+                error = f"worker {who}: {payload}"
+                break
+    finally:
+        for p in procs:
+            p.join(timeout=30 if error is None else 1)
+            if p.is_alive():
+                p.terminate()
+                p.join(10)
+    if args.out is not None:
+        _merge_step_logs(args.out, len(procs))
+    return error
+
+
+def _merge_step_logs(out: Path, workers: int) -> None:
+    """The workers' ``eval_steps.csv`` files, one after the other, as the run's ``eval_steps.csv``."""
+    with CsvLogger(out / EVAL_STEPS_CSV, STEP_COLUMNS) as merged:
+        for w in range(workers):
+            part = out / f"worker-{w}" / EVAL_STEPS_CSV
+            if part.exists():
+                with open(part, newline="") as f:
+                    for row in csv.DictReader(f):
+                        merged.write(row)
+
+
+def run(args: argparse.Namespace) -> int:
+    from agent.policy import PolicyNotFound
+
+    endurance = args.endurance is not None
+    if args.workers < 1:
+        log.error("--workers must be at least 1")
+        return 2
+    parallel = args.workers > 1 and not endurance and args.episodes > 1
+    if parallel and args.connect:
+        log.error("--workers > 1 starts one SITL per worker: it cannot be combined with --connect")
+        return 2
+    try:
+        policy, trained_scale = load_policy_and_settings(args.policy, args)
+    except (PolicyNotFound, ValueError) as exc:
+        log.error("%s", exc)
+        return 2
+    problem = detector_problem(args)
+    if problem:
+        log.error("%s", problem)
+        return 2
+    steps = args.endurance if endurance else args.max_steps
+    cfg = _eval_config(args, trained_scale, steps)
     episodes = 1 if endurance else args.episodes
     from tqdm import tqdm
 
     out: Path | None = args.out
     started = time.monotonic()
-    results: list[EpisodeResult] = []
-    eval_log = step_log = None
-    problem = detector_problem(args)
-    if problem:
-        log.error("%s", problem)
-        return 2
-    with open_env(args, out, cfg) as env:
-        try:
-            if out is not None or endurance:
-                folder = out or Path(".")
-                step_log = CsvLogger(folder / (ENDURANCE_STEPS_CSV if endurance else EVAL_STEPS_CSV), STEP_COLUMNS)
-                if not endurance:
-                    eval_log = CsvLogger(folder / EVAL_CSV, EVAL_COLUMNS)
-            bar = tqdm(range(episodes), unit="ep", disable=args.no_progress or endurance, dynamic_ncols=True)
-            for i in bar:
-                res = run_episode(env, policy, eval_seed(args.seed, i), episode=i + 1, step_log=step_log,
-                                  value_fn=value_fn)
-                results.append(res)
-                if eval_log is not None:
-                    eval_log.write(res.row(i + 1, time.monotonic() - started))
-                tracked = sum(r.tracked for r in results)
-                bar.set_postfix(tracked=f"{tracked}/{len(results)}", reward=f"{res.total_reward:.0f}")
-        finally:
-            for logger in (eval_log, step_log):
-                if logger is not None:
-                    logger.close()
+    results: dict[int, EpisodeResult] = {}
+    eval_log = CsvLogger(out / EVAL_CSV, EVAL_COLUMNS) if out is not None and not endurance else None
+    bar = tqdm(total=episodes, unit="ep", disable=args.no_progress or endurance, dynamic_ncols=True)
+
+    def report(i: int, res: EpisodeResult) -> None:
+        results[i] = res
+        if eval_log is not None:
+            eval_log.write(res.row(i + 1, time.monotonic() - started))
+        bar.update(1)
+        bar.set_postfix(tracked=f"{sum(r.tracked for r in results.values())}/{len(results)}",
+                        reward=f"{res.total_reward:.0f}")
+
+    error = None
+    try:
+        if parallel:
+            error = _run_parallel(args, report)
+        else:
+            fly_episodes(args, policy, cfg, list(range(episodes)), out, report, endurance=endurance)
+    finally:
+        bar.close()
+        if eval_log is not None:
+            eval_log.close()
+    if error is not None:
+        log.error("evaluation failed after %d of %d episodes: %s", len(results), episodes, error)
+        return 1
     wall = time.monotonic() - started
-    summary = summarise(results)
-    total_steps = sum(r.steps for r in results)
+    ordered = [results[i] for i in sorted(results)]
+    summary = summarise(ordered)
+    total_steps = sum(r.steps for r in ordered)
     summary.update(policy=args.policy, seed=args.seed, source=args.source, control_period_s=args.control_period,
                    max_steps=steps, action_scale=asdict(cfg.action_scale), wall_s=wall,
-                   steps_per_s=total_steps / wall if wall > 0 else None, endurance=endurance)
+                   steps_per_s=total_steps / wall if wall > 0 else None, endurance=endurance,
+                   workers=args.workers if parallel else 1)
     if endurance:
-        summary["endurance_steps"] = results[0].steps
+        summary["endurance_steps"] = ordered[0].steps
     text = json.dumps(summary, indent=2)
     sys.stdout.write(text + "\n")  # the command's result, for scripts and people
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(text + "\n")
     return 0
-

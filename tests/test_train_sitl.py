@@ -31,3 +31,22 @@ def test_two_episode_training_run_writes_logs_and_a_checkpoint_that_loads(tmp_pa
                  "--max-steps", "40", "--json", str(js), "--no-progress"]) == 0
     summary = json.loads(js.read_text())
     assert summary["episodes"] == 2 and summary["mean_distance_m"] is not None
+
+
+def test_eval_on_two_workers_equals_the_serial_eval(tmp_path) -> None:
+    """Each episode depends only on its seed in lockstep, so two SITLs give the one-SITL summary."""
+    sitl_available()
+    n = free_instance()
+    common = ["--policy", "pid", "--episodes", "3", "--seed", "7", "--max-steps", "80", "--no-progress"]
+    serial, parallel = tmp_path / "serial.json", tmp_path / "parallel.json"
+    assert main(["eval", "-I", str(n), *common, "--json", str(serial)]) == 0
+    assert main(["eval", "-I", str(n), *common, "--workers", "2", "--json", str(parallel),
+                 "--out", str(tmp_path / "run")]) == 0
+    a, b = json.loads(serial.read_text()), json.loads(parallel.read_text())
+    assert b["workers"] == 2 and a["workers"] == 1
+    timing = {"wall_s", "steps_per_s", "workers"}
+    assert {k: v for k, v in a.items() if k not in timing} == {k: v for k, v in b.items() if k not in timing}
+    steps = read_csv(tmp_path / "run" / "eval_steps.csv")
+    assert sorted(set(steps["episode"])) == [1.0, 2.0, 3.0]
+    assert len(steps["step"]) == sum(read_csv(tmp_path / "run" / "eval.csv")["steps"])
+    assert main(["eval", "--connect", "udpin:127.0.0.1:1", *common, "--workers", "2"]) == 2
