@@ -15,12 +15,15 @@ From the newest step of the observation stack (a normalised box, ``agent.observa
 All outputs are normalised actions, clipped to [-1, 1] (``agent.action`` scales them). Integrals are
 clamped (anti-windup) to +-integral_limit in action units. Derivatives are of the error, by ``dt``.
 
-Box lost: lateral and vertical 0, forward at ``lost_forward`` x the last (non-negative) forward
+Box lost: lateral 0, forward at ``lost_forward`` x the last (non-negative) forward
 command (coast on after the intruder rather than stop and let it escape), and yaw at ``search_yaw``
 towards the side the box left by: the side of the newest box still in the 5-step stack, else the way
 the heading is already turning (from the stack's yaw), else the last side seen (clockwise if never
-seen) - the intruder most likely left the view on that side. The PID states are reset so a
-re-acquisition starts clean.
+seen) - the intruder most likely left the view on that side. If the last box was near the top or
+bottom edge, also climb / descend at ``search_vertical`` while that box is in the stack, then at
+``search_vertical_decay`` x the vertical speed flown (so it dies away); else vertical 0. After a
+head-on pass the intruder is often above or below the 74 deg vertical field of view, and a turn
+alone sweeps past it. The PID states are reset so a re-acquisition starts clean.
 
 Tuning (closed loop, tracker mode, missions/paper.yaml, default ``ActionScale``: 8 m/s forward,
 3 m/s lateral/vertical, 90 deg/s yaw; see docs/policy.md). The camera is fixed to the body, so every
@@ -56,10 +59,15 @@ class PidGains:
     align_gate: float = 1.0
     target_perimeter: float = 0.25  # keep equal to RewardConfig.target_perimeter
     search_yaw: float = 1.0  # normalised yaw rate while the box is lost
+    search_vertical: float = 0.5  # normalised climb/descent towards where the box left (top/bottom)
+    search_vertical_decay: float = 0.8  # later: this fraction of the vertical speed (it dies away)
     lost_forward: float = 0.5  # while lost, keep this fraction of the last forward command (>= 0 only)
     integral_limit: float = 0.5  # |ki * integral| bound, action units
     dt: float = 0.1  # control period (s) for the I and D terms
     derivative_alpha: float = 1.0  # D-term low-pass: d <- alpha * raw + (1 - alpha) * d (1 = unfiltered)
+
+
+VERTICAL_EXIT = 0.3  # |e_y| of the last box beyond which a loss counts as through the top / bottom
 
 
 class _Pid:
@@ -115,6 +123,18 @@ class PidPolicy:
         turn = (turn + 1.0) % 2.0 - 1.0  # wrap the heading difference to [-1, 1)
         return math.copysign(1.0, turn) if abs(turn) > 1e-3 else self.last_direction
 
+    def _search_vertical(self, rows: np.ndarray) -> float:
+        """Climb / descend while lost, from the stack alone (clonable): towards the top / bottom edge
+        the newest box in the stack was near, else a decaying share of the vertical speed flown now
+        (the chaser does not know its height, so the search must die away by itself)."""
+        g = self.gains
+        for row in rows[-2::-1]:
+            old = decode_box(row)
+            if old is not None:
+                e_y = 2.0 * (box_centre(old)[1] - 0.5)
+                return math.copysign(g.search_vertical, e_y) if abs(e_y) > VERTICAL_EXIT else 0.0
+        return float(np.clip(g.search_vertical_decay * rows[-1, 6], -g.search_vertical, g.search_vertical))
+
     def act(self, obs_stack: np.ndarray) -> np.ndarray:
         g = self.gains
         rows = np.asarray(obs_stack, dtype=np.float32).reshape(-1, STEP_SIZE)
@@ -123,7 +143,8 @@ class PidPolicy:
             self._reset_pids()
             self.last_direction = self._search_direction(rows)
             forward = g.lost_forward * max(self.last_forward, 0.0)
-            return np.array([forward, 0.0, 0.0, g.search_yaw * self.last_direction], dtype=np.float32)
+            vertical = self._search_vertical(rows)
+            return np.array([forward, 0.0, vertical, g.search_yaw * self.last_direction], dtype=np.float32)
 
         cx, cy = box_centre(box)
         e_x, e_y = 2.0 * (cx - 0.5), 2.0 * (cy - 0.5)

@@ -91,3 +91,26 @@ def test_integral_and_derivative_terms():
     f = PidPolicy(PidGains(yaw_kp=0.0, yaw_kd=0.1, dt=0.1, derivative_alpha=0.25))
     f.act(obs(square(0.5, 0.5)))
     assert f.act(obs(square(0.6, 0.5)))[3] == pytest.approx(0.05)  # low-passed: 0.25 * 0.2
+
+
+def _lost_after(box, vz_mps=0.0, lost_steps=1):
+    """A stack whose newest ``lost_steps`` steps have no box, after ``box`` (None: no box at all)."""
+    stacker = ObservationStacker()
+    stack = stacker.reset(encode_step(box, (0.0, 0.0, vz_mps), 0.0, SCALE))
+    for _ in range(lost_steps):
+        stack = stacker.push(encode_step(None, (0.0, 0.0, vz_mps), 0.0, SCALE))
+    return stack
+
+
+def test_lost_through_the_bottom_descends_through_the_top_climbs_mid_height_holds():
+    g = PidGains()
+    assert PidPolicy().act(_lost_after(square(0.5, 0.9)))[2] == pytest.approx(g.search_vertical)  # + is down
+    assert PidPolicy().act(_lost_after(square(0.5, 0.1)))[2] == pytest.approx(-g.search_vertical)
+    assert PidPolicy().act(_lost_after(square(0.95, 0.5)))[2] == 0.0  # left by the side: turn only
+
+
+def test_vertical_search_dies_away_once_the_box_is_out_of_the_stack():
+    g = PidGains()
+    descending = _lost_after(None, vz_mps=1.5, lost_steps=5)  # 1.5 m/s down = 0.5 of the 3 m/s limit
+    assert PidPolicy().act(descending)[2] == pytest.approx(g.search_vertical_decay * 0.5)
+    assert PidPolicy().act(_lost_after(None, vz_mps=0.0, lost_steps=5))[2] == 0.0
