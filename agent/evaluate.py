@@ -28,6 +28,7 @@ import csv
 import json
 import logging
 import math
+import signal
 import sys
 import time
 from dataclasses import asdict, dataclass, field, replace
@@ -226,6 +227,8 @@ def fly_episodes(args: argparse.Namespace, policy: Any, cfg: EnvConfig, episodes
 def _worker_main(args: argparse.Namespace, worker: int, episodes: list[int], queue: Any) -> None:
     """One ``--workers`` process: its own SITL (instance ``-I`` + worker), a share of the episodes."""
     logging.basicConfig(level=logging.WARNING, format=f"worker {worker}: %(levelname)s %(name)s: %(message)s")
+    # Terminated by the parent: unwind, so that the context managers stop this worker's SITL.
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(1))
     try:
         args = argparse.Namespace(**{**vars(args), "instance": args.instance + worker})
         policy, trained_scale = load_policy_and_settings(args.policy, args)
@@ -253,6 +256,7 @@ def _run_parallel(args: argparse.Namespace, report: Callable[[int, EpisodeResult
              for w in range(n) if shares[w]]
     for p in procs:
         p.start()
+    previous = signal.signal(signal.SIGTERM, lambda *_: sys.exit(1))  # a killed eval still stops its workers
     running, error = len(procs), None
     try:
         while running:
@@ -272,11 +276,12 @@ def _run_parallel(args: argparse.Namespace, report: Callable[[int, EpisodeResult
                 error = f"worker {who}: {payload}"
                 break
     finally:
+        signal.signal(signal.SIGTERM, previous)
         for p in procs:
-            p.join(timeout=30 if error is None else 1)
+            p.join(timeout=30 if running == 0 else 0.1)  # all done: let them close; else stop them now
             if p.is_alive():
                 p.terminate()
-                p.join(10)
+                p.join(15)
     if args.out is not None:
         _merge_step_logs(args.out, len(procs))
     return error
