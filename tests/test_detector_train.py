@@ -44,3 +44,44 @@ def test_train_exports_a_loadable_detector_and_is_deterministic(data, tmp_path) 
     assert len(lines) == 2 and "val_recall" in json.loads(lines[-1])
     det = CnnDetector(tmp_path / "a" / "detector.onnx")
     det.detect(np.zeros((240, 320, 3), np.uint8))
+
+
+def test_a_widened_net_starts_as_the_narrow_one_and_still_learns() -> None:
+    from agent.vision.cli import _net_config
+    from agent.vision.model import NetConfig, TinyCenterNet, load_widened
+
+    torch.manual_seed(0)
+    narrow = TinyCenterNet(NetConfig()).eval()
+    wide_cfg = _net_config("c4=32,head=32")
+    assert (wide_cfg.c4, wide_cfg.head, wide_cfg.c8) == (32, 32, NetConfig().c8)
+    wide = TinyCenterNet(wide_cfg)
+    load_widened(wide, narrow.state_dict())
+    x = torch.rand(2, 3, 64, 96)
+    with torch.no_grad():
+        assert torch.allclose(wide.eval()(x), narrow(x), atol=1e-6)
+    wide.train()
+    wide(x).square().sum().backward()
+    # the zeroed weights from the new channels into the old ones get gradients: the new channels grow in
+    assert float(wide.td4[1][0].weight.grad[: NetConfig().head, NetConfig().head :].abs().sum()) > 0
+    with pytest.raises(ValueError, match="cannot widen"):
+        load_widened(TinyCenterNet(NetConfig()), wide.state_dict())
+    with pytest.raises(SystemExit):
+        _net_config("c5=3")
+
+
+def test_a_box_cut_by_a_crop_or_shift_keeps_its_in_frame_part() -> None:
+    # The dataset labels an intruder partly out of frame with the box of its in-frame pixels; training
+    # crops and shifts must do the same, not turn the cut intruder into background.
+    from agent.vision.augment import AugmentConfig, augment
+    from agent.vision.train import _crop
+
+    img = np.zeros((240, 320, 3), np.uint8)
+    _, boxes = _crop(img, np.array([[300.0, 100.0, 340.0, 130.0]]), (160, 128), np.random.default_rng(0), 1.0)
+    assert len(boxes) == 1 and boxes[0, 2] == 160.0 and boxes[0, 2] - boxes[0, 0] == pytest.approx(20.0)
+    _, boxes = _crop(img, np.array([[10.0, 10.0, 11.0, 11.0]]), (160, 128), np.random.default_rng(0), 0.0)
+    assert len(boxes) == 0 or (boxes[:, 2:] - boxes[:, :2] >= 2.0).all()  # slivers under 2 px go
+    cfg = AugmentConfig(scale_p=1.0, scale_range=(1.0, 1.0), shift_frac=0.15, flip_p=0.0, jpeg_p=0.0)
+    kept = [augment(img, np.array([[290.0, 100.0, 319.0, 130.0]]), np.random.default_rng(s), cfg)[1] for s in range(20)]
+    widths = [float(b[0, 2] - b[0, 0]) for b in kept if len(b)]
+    assert all(2.0 <= v <= 29.0 + 1e-6 for v in widths) and all(b[0, 2] <= 320.0 for b in kept if len(b))
+    assert any(v < 0.4 * 29.0 for v in widths)  # a shift that cuts most of the box keeps its visible part

@@ -24,7 +24,10 @@ class AugmentConfig:
     jpeg_p: float = 0.5
     jpeg_quality: tuple[int, int] = (55, 95)
     blur_p: float = 0.1
-    min_visible: float = 0.4  # keep a box only if this fraction of it stays in the frame
+    # A box cut by the frame edge keeps its in-frame part, as the dataset labels an intruder partly out
+    # of frame (the box of its drawn pixels); dropping it instead taught "partial = background" and
+    # cost recall at the image edges. Slivers under this many pixels across go, as in the dataset.
+    min_box_px: float = 2.0
 
 
 _BANK: np.ndarray | None = None
@@ -36,6 +39,14 @@ def _noise_bank() -> np.ndarray:
     if _BANK is None:
         _BANK = np.random.default_rng(12345).standard_normal((720, 960, 3), dtype=np.float32)
     return _BANK
+
+
+def clip_boxes(boxes: np.ndarray, w: int, h: int, min_px: float) -> np.ndarray:
+    """Boxes cut to the [0, w] x [0, h] frame; those left narrower or lower than ``min_px`` are dropped."""
+    bx = np.asarray(boxes, dtype=np.float64).reshape(-1, 4).copy()
+    bx[:, [0, 2]] = bx[:, [0, 2]].clip(0, w)
+    bx[:, [1, 3]] = bx[:, [1, 3]].clip(0, h)
+    return bx[(bx[:, 2] - bx[:, 0] >= min_px) & (bx[:, 3] - bx[:, 1] >= min_px)]
 
 
 def augment(image: np.ndarray, boxes: np.ndarray, rng: np.random.Generator, cfg: AugmentConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -50,14 +61,9 @@ def augment(image: np.ndarray, boxes: np.ndarray, rng: np.random.Generator, cfg:
         interp = cv2.INTER_AREA if s < 1 else cv2.INTER_LINEAR
         img = cv2.warpAffine(img, M, (w, h), flags=interp, borderMode=cv2.BORDER_REPLICATE)
         if len(bx):
-            area0 = (bx[:, 2] - bx[:, 0]) * (bx[:, 3] - bx[:, 1]) * s * s
             bx[:, [0, 2]] = bx[:, [0, 2]] * s + M[0, 2]
             bx[:, [1, 3]] = bx[:, [1, 3]] * s + M[1, 2]
-            bx[:, [0, 2]] = bx[:, [0, 2]].clip(0, w)
-            bx[:, [1, 3]] = bx[:, [1, 3]].clip(0, h)
-            area1 = (bx[:, 2] - bx[:, 0]) * (bx[:, 3] - bx[:, 1])
-            keep = (area1 >= cfg.min_visible * np.maximum(area0, 1e-9)) & (bx[:, 2] - bx[:, 0] > 0.5) & (bx[:, 3] - bx[:, 1] > 0.5)
-            bx = bx[keep]
+            bx = clip_boxes(bx, w, h, cfg.min_box_px)
     if rng.random() < cfg.flip_p:
         img = img[:, ::-1]
         if len(bx):

@@ -25,6 +25,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     t.add_argument("--max-train-images", type=int, default=None)
     t.add_argument("--init", type=Path, default=None, help="start from a .pt checkpoint (fine-tune) instead of scratch")
     t.add_argument("--crop", default="160x128", help="train on WxH crops (plus some full frames); 'none': full frames")
+    t.add_argument("--net", default="", help="network widths, e.g. 'c4=32,head=32' (NetConfig fields; default: the "
+                   "shipped widths); with --init from a narrower net its weights seed the wider one")
     t.add_argument("--full-frame-p", type=float, default=0.08, help="share of images trained on the full frame")
 
     e = sub.add_parser("eval", help="precision / recall / mean IoU by distance band, and frames/s")
@@ -55,10 +57,26 @@ def _train(args: argparse.Namespace) -> int:
         raise SystemExit(f"--crop must be WxH with multiples of 16, got {args.crop}")
     cfg = TrainConfig(data=args.data, out=args.out, export=args.export, epochs=args.epochs, batch=args.batch,
                       lr=args.lr, seed=args.seed, threads=args.threads, max_train_images=args.max_train_images,
-                      crop=crop, full_frame_p=args.full_frame_p, init=args.init)
+                      crop=crop, full_frame_p=args.full_frame_p, init=args.init, net=_net_config(args.net))
     summary = train(cfg)
     print(json.dumps({k: summary[k] for k in ("best_epoch", "train_wall_s", "tuned_threshold")}, indent=2))
     return 0
+
+
+def _net_config(spec: str):  # noqa: ANN202 - NetConfig, imported lazily with torch
+    from dataclasses import fields
+
+    from agent.vision.model import NetConfig
+
+    kinds = {f.name: f.type for f in fields(NetConfig)}
+    kw: dict = {}
+    for part in filter(None, (p.strip() for p in spec.split(","))):
+        key, _, value = part.partition("=")
+        if key not in kinds or not value:
+            raise SystemExit(f"--net: expected NAME=VALUE with NAME in {sorted(kinds)}, got {part!r}")
+        kind = kinds[key] if isinstance(kinds[key], str) else kinds[key].__name__
+        kw[key] = value.lower() in ("1", "true", "yes") if kind == "bool" else (float(value) if kind == "float" else int(value))
+    return NetConfig(**kw)
 
 
 def _eval(args: argparse.Namespace) -> int:

@@ -114,6 +114,27 @@ class TinyCenterNet(nn.Module):
         return self.out(p)
 
 
+def load_widened(model: TinyCenterNet, state: dict[str, torch.Tensor]) -> None:
+    """Load a narrower net's weights into ``model`` so that it computes the same function at first.
+
+    Each old tensor fills the leading channels; the weights from new input channels into old output
+    channels are zeroed, so the old channels see exactly what they saw before, while the new ones
+    (random init) still get gradients through those zeroed weights and grow in as training goes on."""
+    own = model.state_dict()
+    with torch.no_grad():
+        for key, new in own.items():
+            old = state[key]
+            if old.shape == new.shape:
+                new.copy_(old)
+                continue
+            if old.ndim != new.ndim or any(o > n for o, n in zip(old.shape, new.shape)):
+                raise ValueError(f"{key}: cannot widen {tuple(old.shape)} to {tuple(new.shape)}")
+            new[tuple(slice(0, o) for o in old.shape)] = old
+            if new.ndim == 4 and new.shape[1] > 1:  # a full (not depthwise) convolution
+                new[: old.shape[0], old.shape[1] :] = 0.0
+    model.load_state_dict(own)
+
+
 def fuse_for_inference(model: TinyCenterNet) -> nn.Module:
     """Fold every BatchNorm into its convolution (eval-mode copy): fewer ops for torch inference."""
     import copy

@@ -14,10 +14,10 @@ import torch
 from tqdm import tqdm
 
 from agent.vision import centernet_decode, targets
-from agent.vision.augment import AugmentConfig, augment
+from agent.vision.augment import AugmentConfig, augment, clip_boxes
 from agent.vision.export import save_detector
 from agent.vision.metrics import Counts, Report, frame_distance, match
-from agent.vision.model import STRIDE, NetConfig, TinyCenterNet, count_parameters
+from agent.vision.model import STRIDE, NetConfig, TinyCenterNet, count_parameters, load_widened
 from agent.vision.yolo_data import Sample, load_split
 
 log = logging.getLogger(__name__)
@@ -67,7 +67,7 @@ class ImageCache:
 
 
 def _crop(img: np.ndarray, boxes: np.ndarray, size: tuple[int, int], rng: np.random.Generator,
-          on_target_p: float) -> tuple[np.ndarray, np.ndarray]:
+          on_target_p: float, min_box_px: float = 2.0) -> tuple[np.ndarray, np.ndarray]:
     h, w = img.shape[:2]
     cw, ch = size
     if len(boxes) and rng.random() < on_target_p:
@@ -77,13 +77,8 @@ def _crop(img: np.ndarray, boxes: np.ndarray, size: tuple[int, int], rng: np.ran
         y0 = int(np.clip(rng.uniform(cy - ch + 8, cy - 8), 0, h - ch))
     else:
         x0, y0 = int(rng.integers(0, w - cw + 1)), int(rng.integers(0, h - ch + 1))
-    out = boxes.copy()
-    if len(out):
-        area0 = (out[:, 2] - out[:, 0]) * (out[:, 3] - out[:, 1])
-        out[:, [0, 2]] = (out[:, [0, 2]] - x0).clip(0, cw)
-        out[:, [1, 3]] = (out[:, [1, 3]] - y0).clip(0, ch)
-        area1 = (out[:, 2] - out[:, 0]) * (out[:, 3] - out[:, 1])
-        out = out[(area1 > 0.4 * area0) & (out[:, 2] - out[:, 0] > 0.5) & (out[:, 3] - out[:, 1] > 0.5)]
+    # the in-crop part of a cut box stays a positive, as the frame edge does in the dataset's labels
+    out = clip_boxes(boxes - np.array([x0, y0, x0, y0], dtype=np.float64), cw, ch, min_box_px)
     return img[y0 : y0 + ch, x0 : x0 + cw], out
 
 
@@ -122,7 +117,7 @@ def make_batch(cache: ImageCache, samples: list[Sample], idx: np.ndarray, cfg: T
             rng = np.random.default_rng([cfg.seed, epoch, batch_no, k, int(i)])
             img, boxes = augment(img, boxes, rng, cfg.augment)
             if crop:
-                img, boxes = _crop(img, boxes, cfg.crop, rng, cfg.crop_on_target_p)
+                img, boxes = _crop(img, boxes, cfg.crop, rng, cfg.crop_on_target_p, cfg.augment.min_box_px)
         imgs[k] = img
         heat[k], box_t[k], wgt[k] = targets.encode(boxes, oh, ow, STRIDE)
     # NHWC memory as channels_last: ~1.6x faster convolutions on CPU than NCHW here
@@ -190,8 +185,11 @@ def train(cfg: TrainConfig) -> dict:
     model = TinyCenterNet(cfg.net).to(memory_format=torch.channels_last)
     if cfg.init is not None:
         ckpt = torch.load(cfg.init, map_location="cpu", weights_only=True)
-        model.load_state_dict(ckpt["state_dict"])
-        log.info("initialised from %s", cfg.init)
+        if NetConfig(**ckpt["net"]) == cfg.net:
+            model.load_state_dict(ckpt["state_dict"])
+        else:  # a wider net grown from a trained narrower one: starts where that one stopped
+            load_widened(model, ckpt["state_dict"])
+        log.info("initialised from %s (%s)", cfg.init, ckpt["net"])
     log.info("TinyCenterNet %s: %d parameters", cfg.net, count_parameters(model))
     decay = [p for n, p in model.named_parameters() if p.ndim > 1]
     no_decay = [p for n, p in model.named_parameters() if p.ndim <= 1]
