@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import signal
 import sys
 
 # command -> (module, one-line help)
@@ -53,6 +54,9 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "command", None):
         parser.print_help()
         return 2
+    # SIGTERM (kill, a job scheduler, systemd) unwinds like Ctrl-C, so every command's context
+    # managers run: the SITL a `chase train` / `chase eval` started is stopped, logs are closed.
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(128 + signal.SIGTERM))
     module = importlib.import_module(args._module)
     return int(module.run(args) or 0)
 

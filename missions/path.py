@@ -271,12 +271,36 @@ def smooth(pieces: list[Piece], limits: Limits) -> list[Piece]:
     return out
 
 
+def _arc_vertical_extremes(arc: Arc) -> tuple[float, float]:
+    """(most downward, most upward) vertical tangent component over the arc, both >= 0 when reached.
+
+    The tangent's z is -sin(th) u_z + cos(th) w_z = r cos(th + phi): extremes at the ends or where
+    th + phi is a multiple of pi inside [0, angle].
+    """
+    a, b = float(arc.u[2]), float(arc.w[2])
+    r, phi = math.hypot(a, b), math.atan2(a, b)
+    values = [b, -math.sin(arc.angle) * a + math.cos(arc.angle) * b]
+    k = math.ceil(phi / math.pi)
+    while k * math.pi - phi <= arc.angle:
+        values.append(r if k % 2 == 0 else -r)
+        k += 1
+    return max(values), -min(values)
+
+
 def _speed_cap(piece: Piece, limits: Limits) -> float:
     if isinstance(piece, Hold):
         return 0.0
     cap = min(piece.speed, limits.max_speed)
     if isinstance(piece, Arc):
         cap = min(cap, math.sqrt(limits.lateral_accel * piece.radius))
+        # A fillet between two lines of different slope that nearly reverse lies in a steep plane:
+        # its tangent can point far more up or down than either line, so it obeys the climb and
+        # descent limits too (the steepest tangent over the arc, NED: + is down).
+        down, up = _arc_vertical_extremes(piece)
+        if down > _EPS:
+            cap = min(cap, limits.max_descent / down)
+        if up > _EPS:
+            cap = min(cap, limits.max_climb / up)
         return cap
     dz = float(piece.direction[2])  # NED: negative is climbing
     if dz < -_EPS:

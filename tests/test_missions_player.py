@@ -357,3 +357,17 @@ def test_evasive_sprint_library_mission_evades_a_close_chaser():
     kinds = [k for _, k in player.evasion.events]
     assert kinds and kinds[0] == "jink"
     assert any(sp.evading for _, sp in run)
+
+
+def test_a_near_reversal_between_lines_of_different_slope_keeps_the_climb_and_descent_limits():
+    # The rounded corner of such a turn lies in a steep plane: flown at the lines' speed, its
+    # tangent dived at ~2 m/s (found in a 50-minute random walk) against a 1.2 m/s descent limit.
+    from missions.path import Limits, plan
+
+    limits = Limits()
+    a, b, c = np.array([0.0, 0.0, -15.8]), np.array([-15.2, 8.3, -13.6]), np.array([1.0, 1.3, -9.8])
+    traj = plan([Line(a, b, 4.0), Line(b, c, 4.0)], limits)
+    arcs = [p for p in traj.pieces if isinstance(p, Arc)]
+    assert arcs, "the corner should be rounded"
+    vz = np.array([traj.sample(t).velocity[2] for t in np.arange(0.0, traj.duration, 0.01)])
+    assert vz.max() <= limits.max_descent + 1e-6 and -vz.min() <= limits.max_climb + 1e-6
