@@ -3,7 +3,9 @@
     python bench/bench_detector.py [--weights agent/weights/detector.onnx] [--seconds 3]
 
 Every figure is measured in this run; ratios are to the pre-processing alone (the floor any backend
-pays) and to the unfused eager torch model (the naive way to run it).
+pays) and to the unfused eager torch model (the naive way to run it). Two rates per row: frames per
+wall-clock second, and frames per second of this thread's CPU time, which is what one core delivers
+when the machine is shared (other jobs stretch the wall clock, not the thread's own CPU time).
 """
 
 from __future__ import annotations
@@ -26,15 +28,16 @@ from agent.vision.cnn_detector import DEFAULT_WEIGHTS, CnnDetector, _load_torch 
 from agent.vision.model import NetConfig, TinyCenterNet  # noqa: E402
 
 
-def rate(fn, frames: list[np.ndarray], seconds: float) -> float:
+def rate(fn, frames: list[np.ndarray], seconds: float) -> tuple[float, float]:
+    """(frames per wall second, frames per second of this thread's CPU time)."""
     for f in frames[:5]:
         fn(f)
-    n, t0 = 0, time.perf_counter()
+    n, t0, c0 = 0, time.perf_counter(), time.thread_time()
     while time.perf_counter() - t0 < seconds:
         for f in frames:
             fn(f)
         n += len(frames)
-    return n / (time.perf_counter() - t0)
+    return n / (time.perf_counter() - t0), n / max(time.thread_time() - c0, 1e-9)
 
 
 def main() -> int:
@@ -78,17 +81,18 @@ def main() -> int:
         "detect(): torch backend": rate(th_det.detect, frames, args.seconds),
         "detect(): OpenCV DNN backend (shipped)": rate(cv_det.detect, frames, args.seconds),
     }
-    base_pre = rows["preprocess only (letterbox + blobFromImage)"]
-    base_eager = rows["network: torch eager (BN unfused)"]
+    base_pre = rows["preprocess only (letterbox + blobFromImage)"][0]
+    base_eager = rows["network: torch eager (BN unfused)"][0]
     import os
 
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores (shared machines: figures drop under load)")
     print(f"detector {args.weights.name}, 320x240, one core (torch threads 1, cv2 threads 1), cv2 {cv2.__version__}, torch {torch.__version__}")
-    print(f"{'what':<46} {'frames/s':>9} {'ms':>7} {'x eager torch':>14} {'share of preprocess rate':>25}")
-    for name, fps in rows.items():
-        print(f"{name:<46} {fps:>9.0f} {1e3 / fps:>7.2f} {fps / base_eager:>14.2f} {fps / base_pre:>25.3f}")
+    print(f"{'what':<46} {'frames/s':>9} {'ms':>7} {'x eager torch':>14} {'share of preprocess rate':>25} {'per CPU s':>10}")
+    for name, (fps, cpu_fps) in rows.items():
+        print(f"{name:<46} {fps:>9.0f} {1e3 / fps:>7.2f} {fps / base_eager:>14.2f} {fps / base_pre:>25.3f} {cpu_fps:>10.0f}")
     if args.json:
-        args.json.write_text(json.dumps({k: round(v, 1) for k, v in rows.items()}, indent=2) + "\n")
+        args.json.write_text(json.dumps({k: {"wall": round(v[0], 1), "cpu": round(v[1], 1)} for k, v in rows.items()},
+                                        indent=2) + "\n")
     return 0
 
 

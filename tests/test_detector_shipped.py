@@ -39,7 +39,8 @@ def test_shipped_detector_loads_and_ignores_a_blank_sky(backend: str) -> None:
 @pytest.mark.xfail(strict=False, reason="issue 4 open: the shipped weights find 25/36 held-out intruders "
                    "(target 34/36); see agent/vision/MODEL_CARD.md")
 def test_shipped_detector_finds_the_intruder_in_held_out_renders() -> None:
-    from flightsim.render.renderer import ChaseRenderer
+    from flightsim.dataset import MIN_BOX_PX, pixel_box
+    from flightsim.render.renderer import ChaseRenderer, occluded_share
     from flightsim.render.scene import SceneConfig
     from flightsim.render.views import ViewConfig, intruder_at_pixel, intruder_attitude, sample_chaser
 
@@ -59,17 +60,20 @@ def test_shipped_detector_finds_the_intruder_in_held_out_renders() -> None:
             n, e, d = intruder.position_ned
             if d > renderer.terrain_height(n, e) - 0.5:
                 continue  # underground: not a view anyone gets
-            if renderer.occluded_fraction(chaser, intruder, 0.0) > 0.2:
+            drawn, visible = renderer.intruder_pixels(chaser, intruder, 0.0)
+            if occluded_share(drawn, visible) > 0.2:
                 continue  # behind a tree: nothing to find
-            frame = renderer.render(chaser, intruder, 0.0)
-            if not frame.truth.in_view:
+            # the truth is the dataset's label: the box of the intruder's pixels the frame shows
+            box = pixel_box(visible)
+            if box is None or min(box[2] - box[0], box[3] - box[1]) < MIN_BOX_PX:
                 continue
+            frame = renderer.render(chaser, intruder, 0.0)
             tried += 1
             dets = det.detect(frame.rgb)
-            best = max((iou(dd.box_px, frame.truth.box_px) for dd in dets), default=0.0)
+            best = max((iou(dd.box_px, box) for dd in dets), default=0.0)
             if best >= 0.5:
                 found += 1
             else:
-                misses.append((seed, round(distance, 1), frame.truth.box_px, [dd.box_px for dd in dets]))
+                misses.append((seed, round(distance, 1), box, [dd.box_px for dd in dets]))
     assert tried == 36
     assert found >= 34, f"found {found}/{tried}; misses: {misses}"

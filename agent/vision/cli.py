@@ -104,9 +104,9 @@ def _eval(args: argparse.Namespace) -> int:
     report = evaluate(det, samples, iou_threshold=args.iou).to_dict()
     report["iou_threshold"] = args.iou
     if args.fps_seconds > 0:
-        report["fps"] = measure_fps(det, [s.load_rgb() for s in samples[:50]], args.fps_seconds)
+        report["fps"], report["fps_cpu"] = measure_fps(det, [s.load_rgb() for s in samples[:50]], args.fps_seconds)
     else:
-        report["fps"] = None
+        report["fps"] = report["fps_cpu"] = None
     report["data"] = str(args.data)
     report["split"] = args.split
     print(format_report(report))

@@ -44,15 +44,17 @@ def evaluate(detector: Detector, samples: list[Sample], iou_threshold: float = 0
     return rep
 
 
-def measure_fps(detector: Detector, images: list[np.ndarray], seconds: float = 3.0) -> float:
-    """Frames/s of ``detect`` (pre-processing, network and decoding) on one core."""
+def measure_fps(detector: Detector, images: list[np.ndarray], seconds: float = 3.0) -> tuple[float, float]:
+    """Frames/s of ``detect`` (pre-processing, network and decoding) on one core: (per wall-clock
+    second, per second of this thread's CPU time). On a shared machine other jobs stretch the wall
+    clock, not the thread's CPU time, so the second is what one core of its own would deliver."""
     import torch
 
     cv2.setNumThreads(1)
     torch.set_num_threads(1)
     for im in images[:5]:
         detector.detect(im)
-    n, t0 = 0, time.perf_counter()
+    n, t0, c0 = 0, time.perf_counter(), time.thread_time()
     best = math.inf
     while time.perf_counter() - t0 < seconds:
         for im in images:
@@ -60,10 +62,10 @@ def measure_fps(detector: Detector, images: list[np.ndarray], seconds: float = 3
             detector.detect(im)
             best = min(best, time.perf_counter() - t)
             n += 1
-    # mean rate over the window: on a shared machine this is the honest figure; best-frame noted in logs
     fps = n / (time.perf_counter() - t0)
-    log.info("%.0f frames/s mean (fastest frame %.2f ms)", fps, best * 1e3)
-    return fps
+    cpu_fps = n / max(time.thread_time() - c0, 1e-9)
+    log.info("%.0f frames/s wall, %.0f per CPU second (fastest frame %.2f ms)", fps, cpu_fps, best * 1e3)
+    return fps, cpu_fps
 
 
 def format_report(d: dict) -> str:
@@ -83,5 +85,6 @@ def format_report(d: dict) -> str:
         dist = d.get("smallest_found_distance_m")
         lines.append(f"smallest box found: {d['smallest_found_px']:.1f} px" + (f" at {dist:.1f} m" if dist else ""))
     if d.get("fps"):
-        lines.append(f"frames/s (one core, incl. pre/post-processing): {d['fps']:.0f}")
+        cpu = f", {d['fps_cpu']:.0f} per CPU second" if d.get("fps_cpu") else ""
+        lines.append(f"frames/s (one core, incl. pre/post-processing): {d['fps']:.0f} wall{cpu}")
     return "\n".join(lines)
