@@ -688,8 +688,10 @@ class MavlinkVehicle:
         """Simulator episode reset: new start poses and intruder mission drawn from ``seed``."""
         if not 0 <= int(seed) <= wc.MAX_SEED:
             raise ValueError(f"seed must be in 0..{wc.MAX_SEED} (exact as a float32 command param), got {seed}")
+        # a reset simulates the take-off to the start poses and may build a scene or the renderer (seconds
+        # on a loaded machine): a patient wait, since a resent reset is run again after the first
         self.command(wc.CMD_RESET, int(seed), 1 if airborne else 0, compid=wc.WORLD_CONTROL_COMPID,
-                     timeout_s=max(self.config.command_timeout_s, 5.0), retries=1)
+                     timeout_s=max(self.config.command_timeout_s, 15.0), retries=1)
         for t in (self.telemetry, self.intruder):
             if t is not None:
                 t.clear_state()

@@ -80,27 +80,15 @@ def test_sitl_replay_in_real_time(tmp_path: Path) -> None:
     assert (out / "sitl.tlog").stat().st_size > 0
 
 
-class NoDetections:
-    """Stands in for the shipped detector (weights not in the repo yet): the frames path is what is tested."""
-
-    def __init__(self, *args: object, **kwargs: object) -> None:
-        pass
-
-    def detect(self, image: object) -> list:
-        return []
-
-
-def test_sitl_replay_video_shows_rendered_camera_frames(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    import agent.vision.cnn_detector as cnn
-
-    weights = tmp_path / "stub.onnx"
-    weights.write_bytes(b"stub")
-    monkeypatch.setattr(cnn, "CnnDetector", NoDetections)
+def test_sitl_replay_video_shows_rendered_camera_frames(tmp_path: Path) -> None:
+    """The full vision path: rendered frames over MAVLink, the shipped detector, the PID on its boxes."""
     out = tmp_path / "run"
-    assert _replay(out, "--camera", "frames", "--detector", str(weights), "--duration", "2") == 0
+    assert _replay(out, "--camera", "frames", "--duration", "2") == 0
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["video"] == "camera frames" and metrics["camera_frames"] >= 15
     n, (h, w) = count_frames(out / "camera.mp4")
     assert n == 20 and (w, h) == (640, 480)
     types = {m.get_type() for m in tlog_messages(out / "sitl.tlog")}
     assert {"ENCAPSULATED_DATA", "DATA_TRANSMISSION_HANDSHAKE", "CAMERA_IMAGE_CAPTURED"} <= types
+    # the detector saw the intruder the mission starts in front of the chaser (held-out recall ~0.9 at 2-5 m)
+    assert metrics["in_view_fraction"] > 0.5, metrics

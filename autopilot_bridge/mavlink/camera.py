@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import logging
 import math
+import threading
+import time
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Callable
 
@@ -335,6 +337,16 @@ class _CameraResetHook:
         self.camera.reseed(seed)
 
 
+def _import_renderer() -> None:
+    started = time.perf_counter()
+    try:
+        import flightsim.render.renderer  # noqa: F401 - the module cache keeps it for the first frame
+    except Exception:  # the first frame's own import reports it where it matters
+        log.exception("camera: renderer import failed")
+        return
+    log.info("camera: renderer imported in %.1f s", time.perf_counter() - started)
+
+
 def install(sitl, mode: str, args=None) -> CameraComponent:  # noqa: ANN001 - autopilot_bridge.sitl.Sitl
     """Add the camera to a running SITL: poses are read from the world at every frame."""
     config = config_from_args(mode, args)
@@ -347,5 +359,9 @@ def install(sitl, mode: str, args=None) -> CameraComponent:  # noqa: ANN001 - au
     sitl.endpoint.add(camera)
     sitl.add_step_hook(_CameraResetHook(camera))
     sitl.camera = camera
+    if mode == "frames":
+        # importing pyrender/OpenGL takes seconds (17 s measured under load): start it now, beside the
+        # boot, instead of inside the first lockstep span that renders (a client's reset would time out)
+        threading.Thread(target=_import_renderer, name="renderer-import", daemon=True).start()
     log.info("camera: %s mode, %dx%d at %.0f fps", mode, config.camera.width, config.camera.height, config.camera.fps)
     return camera
