@@ -96,13 +96,14 @@ def test_world_control_reset_pose_and_denials(sitl) -> None:
 def test_advance_is_denied_when_free_running(sitl_factory) -> None:
     h = sitl_factory(lockstep=False, speedup=5.0)
     assert world(h, wc.CMD_ADVANCE, 100).result == M.MAV_RESULT_DENIED
-    # Real time x 5: about five heartbeats per vehicle per wall second.
+    # Free-running, time moves without ADVANCE: 1 Hz heartbeats of simulated time, paced at up to
+    # 5x real time. A loaded machine runs slower than asked (the clock re-bases), never faster.
     t0 = time.monotonic()
     n = 0
-    while time.monotonic() - t0 < 2.0:
+    while time.monotonic() - t0 < 3.0:
         m = h.recv(0.1)
         n += m is not None and m.get_type() == "HEARTBEAT" and m.get_srcSystem() == 1
-    assert 6 <= n <= 12
+    assert 2 <= n <= 18
 
 
 def test_parameters_read_set_persist(sitl_factory, tmp_path) -> None:

@@ -63,7 +63,7 @@ def test_resume_after_a_kill_loses_at_most_the_checkpoint_interval(sim_url, tmp_
            "--no-progress", "--no-tensorboard"]
     proc = subprocess.Popen(cmd, cwd=os.getcwd(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + 240  # a wait, not a timing: torch's import alone takes ~20 s under load
         while time.monotonic() < deadline:
             if (out / "checkpoint.pt").exists() and len(read_csv(out / "train.csv")["episode"]) >= 3:
                 break
