@@ -86,3 +86,15 @@ def test_smooths_jitter() -> None:
 def test_accepts_a_single_detection() -> None:
     out = BoxFilter().update(_det(10, 10))
     assert out.box_px == pytest.approx(_det(10, 10).box_px)
+
+
+def test_a_first_frame_false_alarm_does_not_hold_the_box_against_the_intruder() -> None:
+    """The vision chase's start: one false alarm on the grass, then the intruder detected elsewhere."""
+    f = BoxFilter()
+    f.update([_det(20, 190, score=0.45)])  # unconfirmed track on a false alarm
+    out = f.update([_det(160, 118)])  # far outside its gate: the unconfirmed track gives way at once
+    assert out is not None and not out.coasted
+    assert iou(out.box_px, _det(160, 118).box_px) > 0.99
+    for k in range(1, 4):  # confirmed now: the same far jump is gated out again
+        f.update([_det(160 + k, 118)])
+    assert f.update([_det(20, 190, score=0.99)]).coasted

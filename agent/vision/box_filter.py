@@ -6,7 +6,11 @@ State [cx, cy, w, h, vcx, vcy, vw, vh] in pixels and pixels per frame. It
 - bridges short misses by predicting ("coasting") for up to ``max_coast`` frames, then drops the track,
 - rejects implausible jumps: a detection whose Mahalanobis distance to the prediction exceeds the
   gate is ignored (treated as a miss), so one false alarm elsewhere in the image does not yank the
-  box; after the track is dropped the next detection starts a new one.
+  box; after the track is dropped the next detection starts a new one,
+- does not lock onto a false alarm: a track that has not yet been confirmed by a second matched
+  detection (``confirm_hits``) is replaced at once by a detection outside its gate (measured in the
+  vision chase: a first-frame false alarm on the grass held the box for 5 frames while the true
+  detections were gated out).
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ _H = np.hstack([np.eye(4), np.zeros((4, 4))])
 class BoxFilterConfig:
     max_coast: int = 5  # frames predicted without a matched detection before the track is dropped
     gate_chi2: float = 16.0  # squared Mahalanobis gate on (cx, cy, w, h); chi2(4) 99.7 % ~ 16
+    confirm_hits: int = 2  # matched detections (the first included) before an out-of-gate one is ignored
     meas_rel: float = 0.08  # measurement std as a fraction of the box size (plus meas_abs px)
     meas_abs: float = 0.5
     accel_rel: float = 0.02  # process (acceleration) std per frame, fraction of box size (plus accel_abs px)
@@ -49,6 +54,7 @@ class BoxFilter:
         self.x: np.ndarray | None = None
         self.P: np.ndarray | None = None
         self.misses = 0
+        self.hits = 0  # matched detections of the current track, the one that started it included
         self.score = 0.0
 
     @property
@@ -83,6 +89,7 @@ class BoxFilter:
         self.P[:4, :4] = self._R(size)
         self.P[4:, 4:] = np.eye(4) * self.config.init_vel_std**2
         self.misses = 0
+        self.hits = 1
         self.score = det.score
 
     def mahalanobis2(self, det: Detection) -> float:
@@ -99,6 +106,7 @@ class BoxFilter:
         self.x = self.x + K @ (z - _H @ self.x)
         self.P = (np.eye(8) - K @ _H) @ self.P
         self.misses = 0
+        self.hits += 1
         self.score = det.score
 
     # -- public --------------------------------------------------------------------------------
@@ -118,6 +126,10 @@ class BoxFilter:
         gated = [(m, d) for m, d in gated if m <= self.config.gate_chi2]
         if gated:
             self._correct(min(gated, key=lambda md: md[0])[1])
+            return self.output(coasted=False)
+        if dets and self.hits < self.config.confirm_hits:
+            # an unconfirmed track (one detection so far) is as likely the false alarm: follow the new one
+            self._start(max(dets, key=lambda d: d.score))
             return self.output(coasted=False)
         self.misses += 1
         if self.misses > self.config.max_coast:
