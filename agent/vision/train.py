@@ -219,8 +219,9 @@ def train(cfg: TrainConfig) -> dict:
             torch.nn.utils.clip_grad_norm_(model.parameters(), 10.0)
             opt.step()
             step += 1
-            run_heat = 0.9 * run_heat + 0.1 * float(l_heat) if b else float(l_heat)
-            run_box = 0.9 * run_box + 0.1 * float(l_box) if b else float(l_box)
+            heat_v, box_v = l_heat.item(), l_box.item()  # .item(): no float() of a graph tensor
+            run_heat = 0.9 * run_heat + 0.1 * heat_v if b else heat_v
+            run_box = 0.9 * run_box + 0.1 * box_v if b else box_v
             bar.set_postfix(heat=f"{run_heat:.3f}", box=f"{run_box:.3f}")
         maps = predict_maps(model, val_c, limit=cfg.val_images)
         rep = score_maps(maps, val_s[: len(maps)], cfg.score_threshold, cfg.max_detections)
