@@ -96,14 +96,25 @@ def test_world_control_reset_pose_and_denials(sitl) -> None:
 def test_advance_is_denied_when_free_running(sitl_factory) -> None:
     h = sitl_factory(lockstep=False, speedup=5.0)
     assert world(h, wc.CMD_ADVANCE, 100).result == M.MAV_RESULT_DENIED
-    # Free-running, time moves without ADVANCE: 1 Hz heartbeats of simulated time, paced at up to
-    # 5x real time. A loaded machine runs slower than asked (the clock re-bases), never faster.
+    # Free-running, time moves without ADVANCE, paced at up to 5x real time: a loaded machine runs
+    # slower than asked (the clock re-bases), never faster. Heartbeats come at 1 Hz of simulated time,
+    # read from ATTITUDE's time_boot_ms so the check holds at any achieved speed.
+    assert h.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE, 100000).result == M.MAV_RESULT_ACCEPTED
     t0 = time.monotonic()
-    n = 0
+    beats, boot_ms = 0, []
     while time.monotonic() - t0 < 3.0:
         m = h.recv(0.1)
-        n += m is not None and m.get_type() == "HEARTBEAT" and m.get_srcSystem() == 1
-    assert 2 <= n <= 18
+        if m is None or m.get_srcSystem() != 1:
+            continue
+        if m.get_type() == "HEARTBEAT" and boot_ms:
+            beats += 1
+        elif m.get_type() == "ATTITUDE":
+            boot_ms.append(m.time_boot_ms)
+    wall_s = time.monotonic() - t0
+    sim_s = (boot_ms[-1] - boot_ms[0]) / 1000.0
+    assert sim_s > 0.5  # time moved on its own
+    assert sim_s <= 5.0 * wall_s * 1.1 + 0.2  # never faster than the asked speed-up
+    assert abs(beats - sim_s) <= 1.5  # one heartbeat per simulated second
 
 
 def test_parameters_read_set_persist(sitl_factory, tmp_path) -> None:
