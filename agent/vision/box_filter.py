@@ -117,10 +117,7 @@ class BoxFilter:
         else:
             dets = list(detections or [])
         if self.x is None:
-            if not dets:
-                return None
-            self._start(max(dets, key=lambda d: d.score))
-            return self.output(coasted=False)
+            return self._start_on_best(dets) if dets else None
         self._predict(dt)
         gated = [(self.mahalanobis2(d), d) for d in dets]
         gated = [(m, d) for m, d in gated if m <= self.config.gate_chi2]
@@ -129,17 +126,18 @@ class BoxFilter:
             return self.output(coasted=False)
         if dets and self.hits < self.config.confirm_hits:
             # an unconfirmed track (one detection so far) is as likely the false alarm: follow the new one
-            self._start(max(dets, key=lambda d: d.score))
-            return self.output(coasted=False)
+            return self._start_on_best(dets)
         self.misses += 1
         if self.misses > self.config.max_coast:
             self.reset()
-            if dets:  # the old track is gone: the best detection now starts a new one
-                self._start(max(dets, key=lambda d: d.score))
-                return self.output(coasted=False)
-            return None
+            # the old track is gone: the best detection now starts a new one
+            return self._start_on_best(dets) if dets else None
         self.score *= 0.8
         return self.output(coasted=True)
+
+    def _start_on_best(self, dets: list[Detection]) -> FilteredBox:
+        self._start(max(dets, key=lambda d: d.score))
+        return self.output(coasted=False)
 
     def output(self, coasted: bool) -> FilteredBox:
         cx, cy, w, h = self.x[:4]
