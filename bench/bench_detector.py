@@ -14,7 +14,6 @@ import argparse
 import json
 import logging
 import sys
-import time
 from pathlib import Path
 
 import cv2
@@ -25,19 +24,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from agent.vision import centernet_decode  # noqa: E402
 from agent.vision.cnn_detector import DEFAULT_WEIGHTS, CnnDetector, _load_torch  # noqa: E402
+from agent.vision.evaluate import frame_rates  # noqa: E402
 from agent.vision.model import NetConfig, TinyCenterNet  # noqa: E402
 
 
 def rate(fn, frames: list[np.ndarray], seconds: float) -> tuple[float, float]:
     """(frames per wall second, frames per second of this thread's CPU time)."""
-    for f in frames[:5]:
-        fn(f)
-    n, t0, c0 = 0, time.perf_counter(), time.thread_time()
-    while time.perf_counter() - t0 < seconds:
-        for f in frames:
-            fn(f)
-        n += len(frames)
-    return n / (time.perf_counter() - t0), n / max(time.thread_time() - c0, 1e-9)
+    return frame_rates(fn, frames, seconds)[:2]
 
 
 def main() -> int:

@@ -6,6 +6,7 @@ import logging
 import math
 import time
 from pathlib import Path
+from typing import Callable
 
 import cv2
 import numpy as np
@@ -44,26 +45,33 @@ def evaluate(detector: Detector, samples: list[Sample], iou_threshold: float = 0
     return rep
 
 
-def measure_fps(detector: Detector, images: list[np.ndarray], seconds: float = 3.0) -> tuple[float, float]:
-    """Frames/s of ``detect`` (pre-processing, network and decoding) on one core: (per wall-clock
-    second, per second of this thread's CPU time). On a shared machine other jobs stretch the wall
-    clock, not the thread's CPU time, so the second is what one core of its own would deliver."""
-    import torch
-
-    cv2.setNumThreads(1)
-    torch.set_num_threads(1)
+def frame_rates(fn: Callable[[np.ndarray], object], images: list[np.ndarray],
+                seconds: float) -> tuple[float, float, float]:
+    """``fn`` over ``images`` for ``seconds`` after a 5-image warm-up: (frames per wall-clock second,
+    frames per second of this thread's CPU time, fastest frame in seconds). On a shared machine
+    other jobs stretch the wall clock, not the thread's CPU time, so the second rate is what one core
+    of its own would deliver."""
     for im in images[:5]:
-        detector.detect(im)
+        fn(im)
     n, t0, c0 = 0, time.perf_counter(), time.thread_time()
     best = math.inf
     while time.perf_counter() - t0 < seconds:
         for im in images:
             t = time.perf_counter()
-            detector.detect(im)
+            fn(im)
             best = min(best, time.perf_counter() - t)
             n += 1
-    fps = n / (time.perf_counter() - t0)
-    cpu_fps = n / max(time.thread_time() - c0, 1e-9)
+    return n / (time.perf_counter() - t0), n / max(time.thread_time() - c0, 1e-9), best
+
+
+def measure_fps(detector: Detector, images: list[np.ndarray], seconds: float = 3.0) -> tuple[float, float]:
+    """Frames/s of ``detect`` (pre-processing, network and decoding) on one core: (per wall-clock
+    second, per second of this thread's CPU time; see ``frame_rates``)."""
+    import torch
+
+    cv2.setNumThreads(1)
+    torch.set_num_threads(1)
+    fps, cpu_fps, best = frame_rates(detector.detect, images, seconds)
     log.info("%.0f frames/s wall, %.0f per CPU second (fastest frame %.2f ms)", fps, cpu_fps, best * 1e3)
     return fps, cpu_fps
 
