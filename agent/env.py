@@ -31,6 +31,7 @@ from agent import mavlink_numbers as wc
 from agent.action import ACTION_DIM, ActionScale, clip_action, scale_action
 from agent.boxsource import BoxSource, TrackerSource, VisionSource
 from agent.observation import HISTORY, STEP_SIZE, ObservationBuilder, observation_bounds
+from agent.kinematics import in_camera_view
 from agent.reward import EpisodeRewards, RewardConfig, align_error
 from agent.vehicle import MavlinkVehicle, Telemetry, VehicleConfig, VehicleError, VehicleTimeout
 
@@ -59,6 +60,10 @@ class EnvConfig:
     connect_timeout_s: float = 20.0
     max_box_age_steps: int = 1
     reset_settle_steps: int = 1  # control periods simulated after CMD_RESET before the first observation
+    # Ground truth for ``info["truly_in_view"]`` only (never the observation): the camera's geometry.
+    camera_hfov_deg: float = 90.0
+    camera_aspect: float = 4.0 / 3.0
+    true_view_range_m: float = 40.0
 
     def __post_init__(self) -> None:
         if self.source not in ("tracker", "vision"):
@@ -238,6 +243,16 @@ class ChaseEnv(gym.Env):
             return None
         return relative_ned(self.vehicle.telemetry, self.vehicle.intruder)
 
+    def truly_in_view(self) -> bool | None:
+        """Ground truth: is the intruder inside the camera's field of view (geometry, no occlusion)?
+        In vision mode the box can be a false alarm or miss, so the evaluation scores this too."""
+        rel, t = self.relative_position(), self.vehicle.telemetry
+        if rel is None or t is None or t.attitude is None:
+            return None
+        cfg = self.config
+        return in_camera_view(rel, t.attitude, hfov_rad=math.radians(cfg.camera_hfov_deg), aspect=cfg.camera_aspect,
+                              max_range_m=cfg.true_view_range_m)
+
     def _info(self, box: Any, distance: float | None, outcome: Any) -> dict[str, Any]:
         v = self.vehicle
         t, it = v.telemetry, v.intruder
@@ -246,6 +261,7 @@ class ChaseEnv(gym.Env):
             "sim_time_s": None if v.sim_time_ms is None else v.sim_time_ms / 1000.0,
             "box": box,
             "in_view": box is not None,
+            "truly_in_view": self.truly_in_view(),
             "centring_error": None if box is None else align_error(box),
             "distance_m": distance,
             "chaser_position_ned": None if t is None or t.position_ned is None else t.position_ned.copy(),

@@ -3,10 +3,16 @@
 Per episode: tracked (all ``--max-steps`` steps without the 50-step loss of sight, and no failsafe),
 the fraction of steps with the intruder in view, the mean centring error of the box (0 = centre,
 1 = corner; ``agent.reward.align_error``) over in-view steps, the mean true distance (ground truth
-from the intruder's telemetry), and collision steps (true distance <= 0.5 m).
+from the intruder's telemetry), and collision steps (true distance <= 0.5 m). Ground truth beside the
+policy's own view: ``true_in_view_fraction`` (the intruder inside the camera's field of view and
+within 40 m, ``ChaseEnv.truly_in_view``) and ``tracked_truth`` (tracked, and never truly out of view
+for 50 steps in a row). In tracker mode they are close to the box figures (its misses and edge
+clipping aside); in vision mode they expose the episodes that a false alarm kept "tracked" while
+the intruder was gone.
 
 The summary (printed, and ``--json FILE``) has the keys ``episodes``, ``tracked``,
-``tracked_fraction``, ``mean_in_view_fraction``, ``mean_centring_error``, ``mean_distance_m``,
+``tracked_fraction``, ``tracked_truth``, ``mean_true_in_view_fraction``, ``mean_in_view_fraction``,
+``mean_centring_error``, ``mean_distance_m``,
 ``collisions`` (episodes with at least one collision step), ``collision_steps``, ``lost``,
 ``failures``, ``mean_total_reward``, ``mean_steps``, plus the settings. Episode i of ``--seed S`` uses
 simulator seed ``eval_seed(S, i)``, the same for every policy, so policies are compared on the same
@@ -19,6 +25,7 @@ writing ``endurance_steps.csv`` per step (align/track rewards, positions) for th
 ``--workers N`` flies the episodes on N simulators at once (one process and one SITL each, instances
 ``-I`` to ``-I`` + N - 1): lockstep makes each episode depend only on its seed, so the summary is the
 serial one, about N times sooner where N cores are free. Rows of ``eval.csv`` are in completion order.
+``--only 9,26,78`` re-flies just those episodes of the seed (numbered as in ``eval.csv``), bit for bit.
 """
 
 from __future__ import annotations
@@ -68,10 +75,35 @@ class EpisodeResult:
     failure: str | None = None
     truncated: bool = False
     abs_value_error: float = math.nan
+    lost_steps: int = 50  # the env's loss-of-sight limit, applied to the ground truth too
+    true_known_steps: int = 0
+    true_in_view_steps: int = 0
+    true_out_run: int = 0
+    true_longest_out: int = 0
 
     @property
     def tracked(self) -> bool:
         return self.truncated and not self.lost and self.failure is None
+
+    @property
+    def tracked_truth(self) -> bool | None:
+        """Tracked, and the intruder was never truly out of the camera's view for ``lost_steps`` in a
+        row (ground truth): in vision mode a false alarm can keep the policy's own box alive."""
+        if not self.true_known_steps:
+            return None
+        return self.tracked and self.true_longest_out < self.lost_steps
+
+    @property
+    def true_in_view_fraction(self) -> float:
+        return self.true_in_view_steps / self.true_known_steps if self.true_known_steps else math.nan
+
+    def count_truth(self, truly_in_view: bool | None) -> None:
+        if truly_in_view is None:
+            return
+        self.true_known_steps += 1
+        self.true_in_view_steps += int(truly_in_view)
+        self.true_out_run = 0 if truly_in_view else self.true_out_run + 1
+        self.true_longest_out = max(self.true_longest_out, self.true_out_run)
 
     @property
     def in_view_fraction(self) -> float:
@@ -89,7 +121,8 @@ class EpisodeResult:
         return {"episode": episode, "steps": self.steps, "total_reward": self.total_reward, "align": self.align,
                 "track": self.track, "penalty": self.penalty, "abs_value_error": self.abs_value_error,
                 "tracked": self.tracked, "mean_distance_m": self.mean_distance_m,
-                "in_view_fraction": self.in_view_fraction, "collisions": self.collision_steps, "wall_s": wall_s}
+                "in_view_fraction": self.in_view_fraction, "collisions": self.collision_steps, "wall_s": wall_s,
+                "true_in_view_fraction": self.true_in_view_fraction, "tracked_truth": self.tracked_truth}
 
 
 def run_episode(env: Any, policy: Any, sim_seed: int, *, episode: int = 0, step_log: CsvLogger | None = None,
@@ -98,7 +131,8 @@ def run_episode(env: Any, policy: Any, sim_seed: int, *, episode: int = 0, step_
 
     ``on_step(info, reward)``, when given, is called after every step (``chase replay`` records from it).
     """
-    res = EpisodeResult(sim_seed)
+    config = getattr(env, "config", None)  # a ChaseEnv (or a wrapper of one)
+    res = EpisodeResult(sim_seed, lost_steps=config.reward.lost_steps if config is not None else 50)
     obs, info = env.reset(options={"sim_seed": sim_seed})
     policy.reset()
     observations, actions, rewards = [], [], []
@@ -121,6 +155,7 @@ def run_episode(env: Any, policy: Any, sim_seed: int, *, episode: int = 0, step_
         if info["distance_m"] is not None:
             res.distances.append(info["distance_m"])
         res.collision_steps += int(info["collision"])
+        res.count_truth(info.get("truly_in_view"))
         if on_step is not None:
             on_step(info, reward)
         if step_log is not None:
@@ -152,6 +187,8 @@ def summarise(results: list[EpisodeResult]) -> dict[str, Any]:
         "episodes": n,
         "tracked": sum(r.tracked for r in results),
         "tracked_fraction": (sum(r.tracked for r in results) / n) if n else None,
+        "tracked_truth": sum(bool(r.tracked_truth) for r in results),
+        "mean_true_in_view_fraction": mean([r.true_in_view_fraction for r in results]),
         "mean_in_view_fraction": mean([r.in_view_fraction for r in results]),
         "mean_centring_error": mean([r.mean_centring_error for r in results]),
         "mean_distance_m": mean([r.mean_distance_m for r in results]),
@@ -176,8 +213,31 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--workers", type=int, default=1,
                         help="fly the episodes on N simulators at once, each in its own process with its own "
                              "SITL on instance -I + k (same results as one; use up to the number of cores)")
+    parser.add_argument("--only", type=_episode_list, default=None, metavar="LIST",
+                        help="fly only these episodes of --seed (1-based, as numbered in eval.csv: e.g. "
+                             "'9,26,78' or '1-10'), to look again at the ones that were lost")
     parser.add_argument("--no-progress", action="store_true")
     add_env_arguments(parser)
+
+
+def _episode_list(text: str) -> list[int]:
+    """'9,26,40-42' -> [8, 25, 39, 40, 41]: 1-based episode numbers to 0-based indices, sorted, unique."""
+    chosen: set[int] = set()
+    for part in text.split(","):
+        first, _, last = part.strip().partition("-")
+        try:
+            lo, hi = int(first), int(last or first)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{part!r} is not an episode number or range like 3-7") from None
+        if lo < 1 or hi < lo:
+            raise argparse.ArgumentTypeError(f"{part!r}: episodes are numbered from 1, ranges go up")
+        chosen.update(range(lo - 1, hi))
+    return sorted(chosen)
+
+
+def episode_indices(args: argparse.Namespace) -> list[int]:
+    """The 0-based episodes this run flies: ``--only``'s, else the first ``--episodes``."""
+    return list(args.only) if getattr(args, "only", None) else list(range(args.episodes))
 
 
 def load_policy_and_settings(spec: str, args: argparse.Namespace) -> tuple[Any, ActionScale | None]:
@@ -251,7 +311,8 @@ def _run_parallel(args: argparse.Namespace, report: Callable[[int, EpisodeResult
     n = args.workers
     ctx = mp.get_context("spawn")  # torch, EGL and sockets do not survive a fork
     queue = ctx.Queue()
-    shares = [list(range(w, args.episodes, n)) for w in range(n)]
+    indices = episode_indices(args)
+    shares = [indices[w::n] for w in range(n)]
     procs = [ctx.Process(target=_worker_main, args=(args, w, shares[w], queue), daemon=True)
              for w in range(n) if shares[w]]
     for p in procs:
@@ -305,7 +366,8 @@ def run(args: argparse.Namespace) -> int:
     if args.workers < 1:
         log.error("--workers must be at least 1")
         return 2
-    parallel = args.workers > 1 and not endurance and args.episodes > 1
+    indices = [0] if endurance else episode_indices(args)
+    parallel = args.workers > 1 and not endurance and len(indices) > 1
     if parallel and args.connect:
         log.error("--workers > 1 starts one SITL per worker: it cannot be combined with --connect")
         return 2
@@ -320,7 +382,7 @@ def run(args: argparse.Namespace) -> int:
         return 2
     steps = args.endurance if endurance else args.max_steps
     cfg = _eval_config(args, trained_scale, steps)
-    episodes = 1 if endurance else args.episodes
+    episodes = len(indices)
     from tqdm import tqdm
 
     out: Path | None = args.out
@@ -342,7 +404,7 @@ def run(args: argparse.Namespace) -> int:
         if parallel:
             error = _run_parallel(args, report)
         else:
-            fly_episodes(args, policy, cfg, list(range(episodes)), out, report, endurance=endurance)
+            fly_episodes(args, policy, cfg, indices, out, report, endurance=endurance)
     finally:
         bar.close()
         if eval_log is not None:
@@ -358,6 +420,8 @@ def run(args: argparse.Namespace) -> int:
                    max_steps=steps, action_scale=asdict(cfg.action_scale), wall_s=wall,
                    steps_per_s=total_steps / wall if wall > 0 else None, endurance=endurance,
                    workers=args.workers if parallel else 1)
+    if getattr(args, "only", None) and not endurance:
+        summary["only"] = [i + 1 for i in indices]
     if endurance:
         summary["endurance_steps"] = ordered[0].steps
     text = json.dumps(summary, indent=2)

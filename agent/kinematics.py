@@ -30,3 +30,31 @@ def body_to_ned(vel_body: np.ndarray | tuple[float, float, float], yaw: float) -
     f, r, d = (float(v) for v in vel_body)
     c, s = math.cos(yaw), math.sin(yaw)
     return np.array([c * f - s * r, s * f + c * r, d])
+
+
+def ned_to_body_frd(vec_ned: np.ndarray | tuple[float, float, float], roll: float, pitch: float,
+                    yaw: float) -> np.ndarray:
+    """NED vector -> the body's own forward-right-down axes (full ZYX attitude, roll and pitch too):
+    the frame of a camera fixed along the body's x axis."""
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    body_to_ned_matrix = np.array([
+        [cp * cy, sr * sp * cy - cr * sy, cr * sp * cy + sr * sy],
+        [cp * sy, sr * sp * sy + cr * cy, cr * sp * sy - sr * cy],
+        [-sp, sr * cp, cr * cp],
+    ])
+    return body_to_ned_matrix.T @ np.asarray(vec_ned, dtype=np.float64).reshape(3)
+
+
+def in_camera_view(rel_ned: np.ndarray, attitude: np.ndarray | tuple[float, float, float], *,
+                   hfov_rad: float = math.radians(90.0), aspect: float = 4.0 / 3.0,
+                   max_range_m: float = 40.0) -> bool:
+    """Is a point ``rel_ned`` (metres from the chaser) inside the field of view of a forward camera
+    fixed to the body (pinhole, no tilt), and nearer than ``max_range_m`` (beyond ~40 m an intruder
+    is under 2 px at 320x240)? Geometry only: no occlusion."""
+    forward, right, down = ned_to_body_frd(rel_ned, *attitude)
+    if forward <= 0.0 or float(np.linalg.norm(rel_ned)) > max_range_m:
+        return False
+    tan_h = math.tan(hfov_rad / 2.0)
+    return abs(right) <= forward * tan_h and abs(down) <= forward * tan_h / aspect

@@ -8,7 +8,8 @@ A run folder (``chase train --out RUN`` / ``chase eval --out RUN``) holds:
   episode's updates; empty before learning starts), tracked (1 when the episode ran all its steps
   without the 50-step loss of sight, else 0), wall_s (seconds since the run started).
 - ``eval.csv``: one row per evaluation episode, ``EVAL_COLUMNS`` (no losses; adds
-  mean_distance_m, in_view_fraction and collisions).
+  mean_distance_m, in_view_fraction, collisions, and the ground-truth true_in_view_fraction and
+  tracked_truth, ``agent.evaluate``).
 - ``eval_steps.csv`` / ``endurance_steps.csv``: one row per step, ``STEP_COLUMNS``: episode, step,
   time_s, the chaser's and the intruder's true NED positions (m), in_view (0/1), the reward terms
   align, track, penalty, reward, and the true distance_m.
@@ -38,6 +39,7 @@ TRAIN_COLUMNS = (
 EVAL_COLUMNS = (
     "episode", "steps", "total_reward", "align", "track", "penalty",
     "abs_value_error", "tracked", "mean_distance_m", "in_view_fraction", "collisions", "wall_s",
+    "true_in_view_fraction", "tracked_truth",
 )
 STEP_COLUMNS = (
     "episode", "step", "time_s",

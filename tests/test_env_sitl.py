@@ -67,6 +67,23 @@ def test_deterministic_for_a_seed(lockstep_env) -> None:
     assert not (len(a) == len(b) and np.array_equal(a, b))
 
 
+def test_ground_truth_view_agrees_with_the_onboard_tracker(lockstep_env) -> None:
+    """``info["truly_in_view"]`` (the camera's geometry from the two vehicles' telemetry) against the
+    simulator's own tracker, which projects the intruder's mesh: they differ only by tracker misses."""
+    env = lockstep_env
+    obs, info = env.reset(options={"sim_seed": 5})
+    pairs = []
+    for i in range(120):
+        yaw_rate = 1.0 if i < 60 else 0.0  # a full turn first: the intruder leaves the view and comes back
+        obs, r, term, trunc, info = env.step(np.array([0.0, 0.0, 0.0, yaw_rate], np.float32))
+        pairs.append((info["truly_in_view"], info["in_view"]))
+        if term or trunc:
+            break
+    assert all(truth is not None for truth, _ in pairs)
+    assert {truth for truth, _ in pairs} == {True, False}
+    assert sum(truth == seen for truth, seen in pairs) >= 0.9 * len(pairs)
+
+
 def test_passes_the_gymnasium_env_checker(lockstep_env) -> None:
     check_env(lockstep_env, skip_render_check=True)
 

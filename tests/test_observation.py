@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from agent.action import ACTION_SCALES, ActionScale, VelocityCommand, clip_action, scale_action, unscale_action
-from agent.kinematics import body_to_ned, ned_to_body, wrap_pi
+from agent.evaluate import EpisodeResult
+from agent.kinematics import body_to_ned, in_camera_view, ned_to_body, ned_to_body_frd, wrap_pi
 from agent.observation import (
     NO_BOX,
     ObservationBuilder,
@@ -105,3 +106,25 @@ def test_action_scaling_presets_and_clip():
         ActionScale.preset("fast")
     with pytest.raises(ValueError):
         ActionScale(forward_mps=0.0)
+
+
+def test_camera_view_geometry_uses_the_full_attitude():
+    np.testing.assert_allclose(ned_to_body_frd((1.0, 0.0, 0.0), 0.0, 0.0, math.pi / 2), [0, -1, 0], atol=1e-12)
+    np.testing.assert_allclose(ned_to_body_frd((1.0, 0.0, 0.0), 0.0, math.radians(30), 0.0),
+                               [math.cos(math.radians(30)), 0, 0.5], atol=1e-12)  # nose up: ahead is low
+    ahead = np.array([10.0, 0.0, 0.0])
+    assert in_camera_view(ahead, (0.0, 0.0, 0.0)) and not in_camera_view(-ahead, (0.0, 0.0, 0.0))
+    assert in_camera_view(np.array([10.0, 9.9, 0.0]), (0, 0, 0)) and not in_camera_view(np.array([10.0, 10.1, 0.0]), (0, 0, 0))
+    assert in_camera_view(np.array([10.0, 0.0, 7.4]), (0, 0, 0)) and not in_camera_view(np.array([10.0, 0.0, 7.6]), (0, 0, 0))
+    assert not in_camera_view(np.array([10.0, 0.0, 7.4]), (0.0, math.radians(10), 0.0))  # pitched up: now below
+    assert not in_camera_view(np.array([41.0, 0.0, 0.0]), (0, 0, 0))  # beyond the range a detector reaches
+
+
+def test_episode_result_scores_the_ground_truth_view():
+    res = EpisodeResult(seed=1, lost_steps=3, truncated=True)
+    assert res.tracked and res.tracked_truth is None  # nothing known: no verdict
+    for truth in (True, False, False, True, False, False, None):
+        res.count_truth(truth)
+    assert res.tracked_truth and res.true_in_view_fraction == pytest.approx(2 / 6)
+    res.count_truth(False)  # a third step out in a row: truly lost, whatever the policy's boxes said
+    assert res.tracked and not res.tracked_truth

@@ -150,3 +150,16 @@ def test_zero_episodes_with_demonstrations_writes_the_cloned_policy(sim_url, tmp
     assert _train(sim_url, out, 0, "--demo-episodes", "1", "--bc-pretrain-steps", "5") == 0
     final = DDPG.load(out / "final.pt")
     assert final.episodes == 0 and final.updates == 0 and final.metadata["demonstrations"]["demo_episodes"] == 1
+
+
+def test_eval_only_takes_episode_numbers_and_ranges_and_refuses_bad_ones(capsys) -> None:
+    from agent.evaluate import _episode_list
+
+    assert _episode_list("9,26,40-42") == [8, 25, 39, 40, 41]
+    assert _episode_list("3, 1-2,3") == [0, 1, 2]
+    for bad in ("0", "5-3", "x", "2-y", ""):
+        with pytest.raises(Exception, match="episode"):
+            _episode_list(bad)
+    with pytest.raises(SystemExit):
+        main(["eval", "--only", "0", "--policy", "pid"])
+    assert "episodes are numbered from 1" in capsys.readouterr().err

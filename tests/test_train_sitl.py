@@ -50,3 +50,12 @@ def test_eval_on_two_workers_equals_the_serial_eval(tmp_path) -> None:
     assert sorted(set(steps["episode"])) == [1.0, 2.0, 3.0]
     assert len(steps["step"]) == sum(read_csv(tmp_path / "run" / "eval.csv")["steps"])
     assert main(["eval", "--connect", "udpin:127.0.0.1:1", *common, "--workers", "2"]) == 2
+    # --only re-flies one episode of the seed, bit for bit as it flew among the others.
+    only = tmp_path / "only.json"
+    assert main(["eval", "-I", str(n), *common, "--only", "3", "--json", str(only), "--out", str(tmp_path / "one")]) == 0
+    assert json.loads(only.read_text())["only"] == [3] and json.loads(only.read_text())["episodes"] == 1
+    every, one = read_csv(tmp_path / "run" / "eval.csv"), read_csv(tmp_path / "one" / "eval.csv")
+    third = every["episode"].index(3.0)
+    assert one["episode"] == [3.0]
+    assert [one[k][0] for k in ("steps", "total_reward", "mean_distance_m")] == \
+        [every[k][third] for k in ("steps", "total_reward", "mean_distance_m")]
