@@ -20,10 +20,13 @@ command (coast on after the intruder rather than stop and let it escape), and ya
 towards the side the box left by: the side of the newest box still in the 5-step stack, else the way
 the heading is already turning (from the stack's yaw), else the last side seen (clockwise if never
 seen) - the intruder most likely left the view on that side. If the last box was near the top or
-bottom edge, also climb / descend at ``search_vertical`` while that box is in the stack, then at
-``search_vertical_decay`` x the vertical speed flown (so it dies away); else vertical 0. After a
+bottom edge, also climb / descend at ``search_vertical`` while that box is in the stack,
+then at ``search_vertical_decay`` x the vertical speed flown (so it dies away); else vertical 0. After a
 head-on pass the intruder is often above or below the 74 deg vertical field of view, and a turn
-alone sweeps past it. The PID states are reset so a re-acquisition starts clean.
+alone sweeps past it. If that edge was nearer than either side (``hold_heading_on_vertical_exit``),
+the heading is held while the box is in the stack: the bearing was right, only the elevation was
+wrong, and turning at once swung the camera off a diving intruder (2 of the 6 episodes of
+``--seed 2026`` 1-200 the PID lost, now tracked). The PID states are reset so a re-acquisition starts clean.
 
 Tuning (closed loop, tracker mode, missions/paper.yaml, default ``ActionScale``: 8 m/s forward,
 3 m/s lateral/vertical, 90 deg/s yaw; see docs/policy.md). The camera is fixed to the body, so every
@@ -61,6 +64,7 @@ class PidGains:
     search_yaw: float = 1.0  # normalised yaw rate while the box is lost
     search_vertical: float = 0.5  # normalised climb/descent towards where the box left (top/bottom)
     search_vertical_decay: float = 0.8  # later: this fraction of the vertical speed (it dies away)
+    hold_heading_on_vertical_exit: bool = True  # box left by the top/bottom: climb/descend first, turn later
     lost_forward: float = 0.5  # while lost, keep this fraction of the last forward command (>= 0 only)
     integral_limit: float = 0.5  # |ki * integral| bound, action units
     dt: float = 0.1  # control period (s) for the I and D terms
@@ -109,30 +113,41 @@ class PidPolicy:
         for pid in (self._yaw, self._vertical, self._forward):
             pid.reset()
 
+    @staticmethod
+    def _newest_old_box(rows: np.ndarray) -> tuple[float, float] | None:
+        """(e_x, e_y) of the newest box still in the stack before the newest step, or None."""
+        for row in rows[-2::-1]:
+            old = decode_box(row)
+            if old is not None:
+                cx, cy = box_centre(old)
+                return 2.0 * (cx - 0.5), 2.0 * (cy - 0.5)
+        return None
+
     def _search_direction(self, rows: np.ndarray) -> float:
         """Which way to turn while lost, read from the observation stack where it can be: the side of
         the newest box still in the stack, else the way the heading is turning (yaw is row index 7, in
         units of pi), else the remembered side. Reading it from the stack makes the search a function
         of the observation (a network can clone it, ``chase train --demo-episodes``)."""
-        for row in rows[-2::-1]:
-            old = decode_box(row)
-            if old is not None:
-                e_x = 2.0 * (box_centre(old)[0] - 0.5)
-                return math.copysign(1.0, e_x) if e_x != 0.0 else self.last_direction
+        errors = self._newest_old_box(rows)
+        if errors is not None:
+            return math.copysign(1.0, errors[0]) if errors[0] != 0.0 else self.last_direction
         turn = float(rows[-1, 7] - rows[-2, 7]) if len(rows) > 1 else 0.0
         turn = (turn + 1.0) % 2.0 - 1.0  # wrap the heading difference to [-1, 1)
         return math.copysign(1.0, turn) if abs(turn) > 1e-3 else self.last_direction
+
+    def _left_vertically(self, rows: np.ndarray) -> bool:
+        """The newest box in the stack was near the top / bottom edge, and nearer it than a side."""
+        errors = self._newest_old_box(rows)
+        return errors is not None and abs(errors[1]) > VERTICAL_EXIT and abs(errors[1]) >= abs(errors[0])
 
     def _search_vertical(self, rows: np.ndarray) -> float:
         """Climb / descend while lost, from the stack alone (clonable): towards the top / bottom edge
         the newest box in the stack was near, else a decaying share of the vertical speed flown now
         (the chaser does not know its height, so the search must die away by itself)."""
         g = self.gains
-        for row in rows[-2::-1]:
-            old = decode_box(row)
-            if old is not None:
-                e_y = 2.0 * (box_centre(old)[1] - 0.5)
-                return math.copysign(g.search_vertical, e_y) if abs(e_y) > VERTICAL_EXIT else 0.0
+        errors = self._newest_old_box(rows)
+        if errors is not None:
+            return math.copysign(g.search_vertical, errors[1]) if abs(errors[1]) > VERTICAL_EXIT else 0.0
         return float(np.clip(g.search_vertical_decay * rows[-1, 6], -g.search_vertical, g.search_vertical))
 
     def act(self, obs_stack: np.ndarray) -> np.ndarray:
@@ -144,7 +159,8 @@ class PidPolicy:
             self.last_direction = self._search_direction(rows)
             forward = g.lost_forward * max(self.last_forward, 0.0)
             vertical = self._search_vertical(rows)
-            return np.array([forward, 0.0, vertical, g.search_yaw * self.last_direction], dtype=np.float32)
+            yaw = 0.0 if g.hold_heading_on_vertical_exit and self._left_vertically(rows) else g.search_yaw
+            return np.array([forward, 0.0, vertical, yaw * self.last_direction], dtype=np.float32)
 
         cx, cy = box_centre(box)
         e_x, e_y = 2.0 * (cx - 0.5), 2.0 * (cy - 0.5)

@@ -114,3 +114,18 @@ def test_vertical_search_dies_away_once_the_box_is_out_of_the_stack():
     descending = _lost_after(None, vz_mps=1.5, lost_steps=5)  # 1.5 m/s down = 0.5 of the 3 m/s limit
     assert PidPolicy().act(descending)[2] == pytest.approx(g.search_vertical_decay * 0.5)
     assert PidPolicy().act(_lost_after(None, vz_mps=0.0, lost_steps=5))[2] == 0.0
+
+
+def test_left_by_the_top_or_bottom_climbs_or_descends_before_it_turns():
+    """The bearing was right, the elevation wrong: turning would sweep the heading off the intruder."""
+    g = PidGains()
+    bottom = PidPolicy().act(_lost_after(square(0.5, 0.9)))
+    assert bottom[2] == pytest.approx(g.search_vertical) and bottom[3] == 0.0
+    top = PidPolicy().act(_lost_after(square(0.6, 0.05)))
+    assert top[2] == pytest.approx(-g.search_vertical) and top[3] == 0.0
+    corner = PidPolicy().act(_lost_after(square(0.97, 0.9)))  # nearer the side: turn as well
+    assert corner[2] == pytest.approx(g.search_vertical) and corner[3] == pytest.approx(1.0)
+    later = PidPolicy().act(_lost_after(square(0.5, 0.9), lost_steps=5))  # out of the stack: now turn
+    assert abs(later[3]) == pytest.approx(1.0)
+    legacy = PidPolicy(PidGains(hold_heading_on_vertical_exit=False)).act(_lost_after(square(0.5, 0.9)))
+    assert abs(legacy[3]) == pytest.approx(1.0)
