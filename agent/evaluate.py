@@ -4,8 +4,8 @@ Per episode: tracked (all ``--max-steps`` steps without the 50-step loss of sigh
 the fraction of steps with the intruder in view, the mean centring error of the box (0 = centre,
 1 = corner; ``agent.reward.align_error``) over in-view steps, the mean true distance (ground truth
 from the intruder's telemetry), and collision steps (true distance <= 0.5 m). Ground truth beside the
-policy's own view: ``true_in_view_fraction`` (the intruder inside the camera's field of view and
-within 40 m, ``ChaseEnv.truly_in_view``) and ``tracked_truth`` (tracked, and never truly out of view
+policy's own view: ``true_in_view_fraction`` (some part of the intruder inside the camera's field of
+view and within 40 m, ``ChaseEnv.truly_in_view``) and ``tracked_truth`` (tracked, and never truly out of view
 for 50 steps in a row). In tracker mode they are close to the box figures (its misses and edge
 clipping aside); in vision mode they expose the episodes that a false alarm kept "tracked" while
 the intruder was gone.
@@ -168,6 +168,7 @@ def run_episode(env: Any, policy: Any, sim_seed: int, *, episode: int = 0, step_
                 "intruder_e": None if i is None else i[1], "intruder_d": None if i is None else i[2],
                 "in_view": info["in_view"], "align": info["align"], "track": info["track"],
                 "penalty": info["penalty"], "reward": reward, "distance_m": info["distance_m"],
+                "true_in_view": None if info.get("truly_in_view") is None else int(info["truly_in_view"]),
             })
     res.lost = bool(info.get("lost"))
     res.failure = info.get("failure")

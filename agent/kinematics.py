@@ -49,12 +49,17 @@ def ned_to_body_frd(vec_ned: np.ndarray | tuple[float, float, float], roll: floa
 
 def in_camera_view(rel_ned: np.ndarray, attitude: np.ndarray | tuple[float, float, float], *,
                    hfov_rad: float = math.radians(90.0), aspect: float = 4.0 / 3.0,
-                   max_range_m: float = 40.0) -> bool:
-    """Is a point ``rel_ned`` (metres from the chaser) inside the field of view of a forward camera
-    fixed to the body (pinhole, no tilt), and nearer than ``max_range_m`` (beyond ~40 m an intruder
-    is under 2 px at 320x240)? Geometry only: no occlusion."""
+                   max_range_m: float = 40.0, radius_m: float = 0.3) -> bool:
+    """Is any part of a ball of ``radius_m`` around ``rel_ned`` (metres from the chaser; the intruder
+    is ~0.5 m across) inside the field of view of a forward camera fixed to the body (pinhole, no
+    tilt), and nearer than ``max_range_m`` (beyond ~40 m an intruder is under 2 px at 320x240)?
+    Geometry only: no occlusion."""
     forward, right, down = ned_to_body_frd(rel_ned, *attitude)
-    if forward <= 0.0 or float(np.linalg.norm(rel_ned)) > max_range_m:
+    if forward <= -radius_m or float(np.linalg.norm(rel_ned)) > max_range_m:
         return False
-    tan_h = math.tan(hfov_rad / 2.0)
-    return abs(right) <= forward * tan_h and abs(down) <= forward * tan_h / aspect
+    half_h = hfov_rad / 2.0
+    half_v = math.atan(math.tan(half_h) / aspect)
+    # Distance of the centre outside each side plane of the view frustum, against the radius.
+    outside_h = (abs(right) * math.cos(half_h) - forward * math.sin(half_h))
+    outside_v = (abs(down) * math.cos(half_v) - forward * math.sin(half_v))
+    return bool(outside_h <= radius_m and outside_v <= radius_m)

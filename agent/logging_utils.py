@@ -12,7 +12,7 @@ A run folder (``chase train --out RUN`` / ``chase eval --out RUN``) holds:
   tracked_truth, ``agent.evaluate``).
 - ``eval_steps.csv`` / ``endurance_steps.csv``: one row per step, ``STEP_COLUMNS``: episode, step,
   time_s, the chaser's and the intruder's true NED positions (m), in_view (0/1), the reward terms
-  align, track, penalty, reward, and the true distance_m.
+  align, track, penalty, reward, the true distance_m, and true_in_view (ground truth, 0/1).
 
 Empty cells mean "not available". Rows are flushed as written, so a killed run keeps its log, and a
 resumed run appends to it.
@@ -44,7 +44,7 @@ EVAL_COLUMNS = (
 STEP_COLUMNS = (
     "episode", "step", "time_s",
     "chaser_n", "chaser_e", "chaser_d", "intruder_n", "intruder_e", "intruder_d",
-    "in_view", "align", "track", "penalty", "reward", "distance_m",
+    "in_view", "align", "track", "penalty", "reward", "distance_m", "true_in_view",
 )
 
 

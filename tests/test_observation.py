@@ -114,10 +114,15 @@ def test_camera_view_geometry_uses_the_full_attitude():
                                [math.cos(math.radians(30)), 0, 0.5], atol=1e-12)  # nose up: ahead is low
     ahead = np.array([10.0, 0.0, 0.0])
     assert in_camera_view(ahead, (0.0, 0.0, 0.0)) and not in_camera_view(-ahead, (0.0, 0.0, 0.0))
-    assert in_camera_view(np.array([10.0, 9.9, 0.0]), (0, 0, 0)) and not in_camera_view(np.array([10.0, 10.1, 0.0]), (0, 0, 0))
-    assert in_camera_view(np.array([10.0, 0.0, 7.4]), (0, 0, 0)) and not in_camera_view(np.array([10.0, 0.0, 7.6]), (0, 0, 0))
+    level = (0.0, 0.0, 0.0)
+    edge = 0.3 * math.sqrt(2.0)  # the default 0.3 m radius, off the 45 deg side plane
+    assert in_camera_view(np.array([10.0, 10.0 + edge - 0.01, 0.0]), level)  # a rim of it still shows
+    assert not in_camera_view(np.array([10.0, 10.0 + edge + 0.01, 0.0]), level)
+    assert in_camera_view(np.array([10.0, 10.1, 0.0]), level, radius_m=0.0) is False
+    assert in_camera_view(np.array([10.0, 0.0, 7.4]), level, radius_m=0.0)  # tan(36.87 deg) = 0.75
+    assert not in_camera_view(np.array([10.0, 0.0, 7.6]), level, radius_m=0.0)
     assert not in_camera_view(np.array([10.0, 0.0, 7.4]), (0.0, math.radians(10), 0.0))  # pitched up: now below
-    assert not in_camera_view(np.array([41.0, 0.0, 0.0]), (0, 0, 0))  # beyond the range a detector reaches
+    assert not in_camera_view(np.array([41.0, 0.0, 0.0]), level)  # beyond the range a detector reaches
 
 
 def test_episode_result_scores_the_ground_truth_view():
