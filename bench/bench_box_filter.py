@@ -6,7 +6,8 @@ Renders smooth chase sequences (flightsim.render; scenes from seeds not used in 
 the shipped detector on every frame, then optionally knocks out detections in bursts (a Markov
 chain: start with probability --miss, go on with 0.5, ~2-frame bursts) and adds false alarms
 (--fa per frame, a box of the same size elsewhere) to stand in for a worse detector or occlusion.
-Raw = the detector's best box per frame; filtered = BoxFilter's output.
+Raw = the detector's best box per frame; filtered = BoxFilter's output. The truth is the dataset's
+label (the box of the intruder's visible pixels), so the detector is scored as it was trained.
 """
 
 from __future__ import annotations
@@ -31,6 +32,8 @@ from agent.vision.types import Detection  # noqa: E402
 
 
 def render_sequence(renderer, rng: np.random.Generator, frames: int, fps: float):  # noqa: ANN001
+    from flightsim.dataset import MIN_BOX_PX, pixel_box
+    from flightsim.render.renderer import occluded_share
     from flightsim.render.views import ViewConfig, intruder_at_pixel, sample_chaser
     from flightsim.state import Pose
 
@@ -51,11 +54,14 @@ def render_sequence(renderer, rng: np.random.Generator, frames: int, fps: float)
         d = d0 * (1 + 0.35 * math.sin(w3 * t))
         intruder = intruder_at_pixel(cam, chaser, u, v, d, (0.1 * math.sin(t), 0.1 * math.cos(1.3 * t), 0.5 * t))
         f = renderer.render(chaser, intruder, t)
-        box = f.truth.box_px if f.truth.in_view else None
-        if box is not None and (box[2] - box[0] < 2 or box[3] - box[1] < 2):
+        # The truth is the dataset's label: the box of the intruder's pixels the frame shows (the
+        # projected mesh is wider at range, where thin arms fall between pixel centres).
+        drawn, visible = renderer.intruder_pixels(chaser, intruder, t)
+        box = pixel_box(visible) if f.truth.in_view else None
+        if box is not None and (box[2] - box[0] < MIN_BOX_PX or box[3] - box[1] < MIN_BOX_PX):
             box = None
         n, e, dn = intruder.position_ned
-        if box is not None and (dn > renderer.terrain_height(n, e) - 0.5 or renderer.occluded_fraction(chaser, intruder, t) > 0.5):
+        if box is not None and (dn > renderer.terrain_height(n, e) - 0.5 or occluded_share(drawn, visible) > 0.5):
             box = None  # under the ground or behind trees: scored as "not in view", as the dataset does
         out.append((f.rgb, box, f.truth.distance_m))
     return out

@@ -52,7 +52,8 @@ def test_eval_on_two_workers_equals_the_serial_eval(tmp_path) -> None:
     assert main(["eval", "--connect", "udpin:127.0.0.1:1", *common, "--workers", "2"]) == 2
     # --only re-flies one episode of the seed, bit for bit as it flew among the others.
     only = tmp_path / "only.json"
-    assert main(["eval", "-I", str(n), *common, "--only", "3", "--json", str(only), "--out", str(tmp_path / "one")]) == 0
+    assert main(["eval", "-I", str(n), *common, "--only", "3", "--json", str(only),
+                 "--out", str(tmp_path / "one")]) == 0
     assert json.loads(only.read_text())["only"] == [3] and json.loads(only.read_text())["episodes"] == 1
     every, one = read_csv(tmp_path / "run" / "eval.csv"), read_csv(tmp_path / "one" / "eval.csv")
     third = every["episode"].index(3.0)
