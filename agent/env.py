@@ -30,8 +30,8 @@ import numpy as np
 from agent import mavlink_numbers as wc
 from agent.action import ACTION_DIM, ActionScale, clip_action, scale_action
 from agent.boxsource import BoxSource, TrackerSource, VisionSource
-from agent.observation import HISTORY, STEP_SIZE, ObservationBuilder, observation_bounds
 from agent.kinematics import in_camera_view
+from agent.observation import HISTORY, STEP_SIZE, ObservationBuilder, observation_bounds
 from agent.reward import EpisodeRewards, RewardConfig, align_error
 from agent.vehicle import MavlinkVehicle, Telemetry, VehicleConfig, VehicleError, VehicleTimeout
 
@@ -60,7 +60,8 @@ class EnvConfig:
     connect_timeout_s: float = 20.0
     max_box_age_steps: int = 1
     reset_settle_steps: int = 1  # control periods simulated after CMD_RESET before the first observation
-    # Ground truth for ``info["truly_in_view"]`` only (never the observation): the camera's geometry.
+    # Ground truth for ``info["truly_in_view"]`` only (never the observation): the camera's geometry
+    # (the SITL camera's defaults; set them to match ``chase sitl --camera-hfov``).
     camera_hfov_deg: float = 90.0
     camera_aspect: float = 4.0 / 3.0
     true_view_range_m: float = 40.0
@@ -244,8 +245,9 @@ class ChaseEnv(gym.Env):
         return relative_ned(self.vehicle.telemetry, self.vehicle.intruder)
 
     def truly_in_view(self) -> bool | None:
-        """Ground truth: is the intruder inside the camera's field of view (geometry, no occlusion)?
-        In vision mode the box can be a false alarm or miss, so the evaluation scores this too."""
+        """Ground truth: is any part of the intruder inside the camera's field of view (geometry from
+        both vehicles' telemetry, no occlusion; ``camera_hfov_deg`` must match the camera's)? In
+        vision mode the box can be a false alarm or a miss, so the evaluation scores this too."""
         rel, t = self.relative_position(), self.vehicle.telemetry
         if rel is None or t is None or t.attitude is None:
             return None

@@ -5,8 +5,8 @@ the fraction of steps with the intruder in view, the mean centring error of the 
 1 = corner; ``agent.reward.align_error``) over in-view steps, the mean true distance (ground truth
 from the intruder's telemetry), and collision steps (true distance <= 0.5 m). Ground truth beside the
 policy's own view: ``true_in_view_fraction`` (some part of the intruder inside the camera's field of
-view and within 40 m, ``ChaseEnv.truly_in_view``) and ``tracked_truth`` (tracked, and never truly out of view
-for 50 steps in a row). In tracker mode they are close to the box figures (its misses and edge
+view and within 40 m, ``ChaseEnv.truly_in_view``) and ``tracked_truth`` (tracked, and never truly
+out of view for 50 steps in a row). In tracker mode they are close to the box figures (its misses and edge
 clipping aside); in vision mode they expose the episodes that a false alarm kept "tracked" while
 the intruder was gone.
 
