@@ -73,6 +73,10 @@ class EnvConfig:
             raise ValueError(f"control period must be in 1 ms..10 s, got {self.control_period_s}")
 
 
+def _norm(vec: np.ndarray | None) -> float | None:
+    return None if vec is None else float(np.linalg.norm(vec))
+
+
 def relative_ned(chaser: Telemetry, intruder: Telemetry) -> np.ndarray | None:
     """Intruder minus chaser in NED metres: from GLOBAL_POSITION_INT when both have it (robust to
     two EKF origins), else from LOCAL_POSITION_NED (our simulator shares one origin)."""
@@ -173,7 +177,7 @@ class ChaseEnv(gym.Env):
             raise VehicleError("no ATTITUDE/LOCAL_POSITION_NED from the chaser after reset")
         box = self.source.box()
         self._obs = self.builder.reset(box, t.velocity_ned, t.yaw)
-        return self._obs, self._info(box, self.distance_m(), None)
+        return self._obs, self._info(box, self.relative_position(), None)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
         self.step_async(action)
@@ -205,14 +209,14 @@ class ChaseEnv(gym.Env):
             self._wait_one_period()
         t = v.telemetry
         box = self.source.box()
-        distance = self.distance_m()
-        outcome = self.rewards.step(box, distance)
+        rel = self.relative_position()  # once a step: the reward, the distance and the true view share it
+        outcome = self.rewards.step(box, _norm(rel))
         vel = t.velocity_ned if t.velocity_ned is not None else np.zeros(3)
         self._obs = self.builder.step(box, vel, t.yaw if t.yaw is not None else 0.0)
         failure = v.flight_problem()
         terminated = outcome.terminated or failure is not None
         truncated = outcome.truncated and not terminated
-        info = self._info(box, distance, outcome)
+        info = self._info(box, rel, outcome)
         info["failure"] = failure
         return self._obs, float(outcome.terms.total), bool(terminated), bool(truncated), info
 
@@ -236,26 +240,26 @@ class ChaseEnv(gym.Env):
         v.check_link()
 
     def distance_m(self) -> float | None:
-        rel = self.relative_position()
-        return None if rel is None else float(np.linalg.norm(rel))
+        return _norm(self.relative_position())
 
     def relative_position(self) -> np.ndarray | None:
         if self.vehicle.intruder is None or self.vehicle.telemetry is None:
             return None
         return relative_ned(self.vehicle.telemetry, self.vehicle.intruder)
 
-    def truly_in_view(self) -> bool | None:
-        """Ground truth: is any part of the intruder inside the camera's field of view (geometry from
-        both vehicles' telemetry, no occlusion; ``camera_hfov_deg`` must match the camera's)? In
-        vision mode the box can be a false alarm or a miss, so the evaluation scores this too."""
-        rel, t = self.relative_position(), self.vehicle.telemetry
+    def truly_in_view(self, rel: np.ndarray | None) -> bool | None:
+        """Ground truth: is any part of the intruder, at ``rel`` (``relative_position()``), inside the
+        camera's field of view (geometry from both vehicles' telemetry, no occlusion;
+        ``camera_hfov_deg`` must match the camera's)? In vision mode the box can be a false alarm or a
+        miss, so the evaluation scores this too."""
+        t = self.vehicle.telemetry
         if rel is None or t is None or t.attitude is None:
             return None
         cfg = self.config
         return in_camera_view(rel, t.attitude, hfov_rad=math.radians(cfg.camera_hfov_deg), aspect=cfg.camera_aspect,
                               max_range_m=cfg.true_view_range_m)
 
-    def _info(self, box: Any, distance: float | None, outcome: Any) -> dict[str, Any]:
+    def _info(self, box: Any, rel: np.ndarray | None, outcome: Any) -> dict[str, Any]:
         v = self.vehicle
         t, it = v.telemetry, v.intruder
         info: dict[str, Any] = {
@@ -263,9 +267,9 @@ class ChaseEnv(gym.Env):
             "sim_time_s": None if v.sim_time_ms is None else v.sim_time_ms / 1000.0,
             "box": box,
             "in_view": box is not None,
-            "truly_in_view": self.truly_in_view(),
+            "truly_in_view": self.truly_in_view(rel),
             "centring_error": None if box is None else align_error(box),
-            "distance_m": distance,
+            "distance_m": _norm(rel),
             "chaser_position_ned": None if t is None or t.position_ned is None else t.position_ned.copy(),
             "intruder_position_ned": None if it is None or it.position_ned is None else it.position_ned.copy(),
             "true_box": None,  # the simulator does not publish the true box over MAVLink (yet)

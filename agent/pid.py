@@ -123,29 +123,28 @@ class PidPolicy:
                 return 2.0 * (cx - 0.5), 2.0 * (cy - 0.5)
         return None
 
-    def _search_direction(self, rows: np.ndarray) -> float:
+    def _search_direction(self, rows: np.ndarray, errors: tuple[float, float] | None) -> float:
         """Which way to turn while lost, read from the observation stack where it can be: the side of
-        the newest box still in the stack, else the way the heading is turning (yaw is row index 7, in
-        units of pi), else the remembered side. Reading it from the stack makes the search a function
-        of the observation (a network can clone it, ``chase train --demo-episodes``)."""
-        errors = self._newest_old_box(rows)
+        the newest box still in the stack (``errors``, its e_x / e_y), else the way the heading is
+        turning (yaw is row index 7, in units of pi), else the remembered side. Reading it from the
+        stack makes the search a function of the observation (a network can clone it,
+        ``chase train --demo-episodes``)."""
         if errors is not None:
             return math.copysign(1.0, errors[0]) if errors[0] != 0.0 else self.last_direction
         turn = float(rows[-1, 7] - rows[-2, 7]) if len(rows) > 1 else 0.0
         turn = (turn + 1.0) % 2.0 - 1.0  # wrap the heading difference to [-1, 1)
         return math.copysign(1.0, turn) if abs(turn) > 1e-3 else self.last_direction
 
-    def _left_vertically(self, rows: np.ndarray) -> bool:
+    @staticmethod
+    def _left_vertically(errors: tuple[float, float] | None) -> bool:
         """The newest box in the stack was near the top / bottom edge, and nearer it than a side."""
-        errors = self._newest_old_box(rows)
         return errors is not None and abs(errors[1]) > VERTICAL_EXIT and abs(errors[1]) >= abs(errors[0])
 
-    def _search_vertical(self, rows: np.ndarray) -> float:
+    def _search_vertical(self, rows: np.ndarray, errors: tuple[float, float] | None) -> float:
         """Climb / descend while lost, from the stack alone (clonable): towards the top / bottom edge
         the newest box in the stack was near, else a decaying share of the vertical speed flown now
         (the chaser does not know its height, so the search must die away by itself)."""
         g = self.gains
-        errors = self._newest_old_box(rows)
         if errors is not None:
             return math.copysign(g.search_vertical, errors[1]) if abs(errors[1]) > VERTICAL_EXIT else 0.0
         return float(np.clip(g.search_vertical_decay * rows[-1, 6], -g.search_vertical, g.search_vertical))
@@ -156,10 +155,12 @@ class PidPolicy:
         box = decode_box(rows[-1])
         if box is None:
             self._reset_pids()
-            self.last_direction = self._search_direction(rows)
+            exit_errors = self._newest_old_box(rows)  # where the box was last seen, if still in the stack
+            self.last_direction = self._search_direction(rows, exit_errors)
             forward = g.lost_forward * max(self.last_forward, 0.0)
-            vertical = self._search_vertical(rows)
-            yaw = 0.0 if g.hold_heading_on_vertical_exit and self._left_vertically(rows) else g.search_yaw
+            vertical = self._search_vertical(rows, exit_errors)
+            held = g.hold_heading_on_vertical_exit and self._left_vertically(exit_errors)
+            yaw = 0.0 if held else g.search_yaw
             return np.array([forward, 0.0, vertical, yaw * self.last_direction], dtype=np.float32)
 
         cx, cy = box_centre(box)

@@ -32,7 +32,7 @@ from agent.vision.types import Detection  # noqa: E402
 
 
 def render_sequence(renderer, rng: np.random.Generator, frames: int, fps: float):  # noqa: ANN001
-    from flightsim.dataset import MIN_BOX_PX, pixel_box
+    from flightsim.dataset import label_box
     from flightsim.render.renderer import occluded_share
     from flightsim.render.views import ViewConfig, intruder_at_pixel, sample_chaser
     from flightsim.state import Pose
@@ -57,9 +57,7 @@ def render_sequence(renderer, rng: np.random.Generator, frames: int, fps: float)
         # The truth is the dataset's label: the box of the intruder's pixels the frame shows (the
         # projected mesh is wider at range, where thin arms fall between pixel centres).
         drawn, visible = renderer.intruder_pixels(chaser, intruder, t)
-        box = pixel_box(visible) if f.truth.in_view else None
-        if box is not None and (box[2] - box[0] < MIN_BOX_PX or box[3] - box[1] < MIN_BOX_PX):
-            box = None
+        box = label_box(visible) if f.truth.in_view else None
         n, e, dn = intruder.position_ned
         if box is not None and (dn > renderer.terrain_height(n, e) - 0.5 or occluded_share(drawn, visible) > 0.5):
             box = None  # under the ground or behind trees: scored as "not in view", as the dataset does

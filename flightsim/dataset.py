@@ -208,10 +208,9 @@ def render_example(renderer, aug, cfg: DatasetConfig, index: int) -> tuple[np.nd
             break
     rgb = warp(rgb_canvas, M, out, identity_crop=not augmented)
     shown = None if visible is None else warp_mask(visible, M, out, identity_crop=not augmented)
-    box = pixel_box(shown)
+    box = label_box(shown)
     n_px = 0 if shown is None else int(shown.sum())
-    labelled = bool(truth.in_view and box is not None and box[2] - box[0] >= MIN_BOX_PX
-                    and box[3] - box[1] >= MIN_BOX_PX and occluded <= MAX_OCCLUDED)
+    labelled = bool(truth.in_view and box is not None and occluded <= MAX_OCCLUDED)
     row = {
         "index": index, "labelled": int(labelled), "time_s": round(time_s, 4), "distance_m": round(distance, 4),
         "visible_fraction": round(truth.visible_fraction, 4), "occluded_fraction": round(occluded, 4),
@@ -243,6 +242,15 @@ def pixel_box(mask: np.ndarray | None) -> tuple[float, float, float, float] | No
     if len(xs) == 0:
         return None
     return float(xs.min()), float(ys.min()), float(xs.max() + 1), float(ys.max() + 1)
+
+
+def label_box(mask: np.ndarray | None) -> tuple[float, float, float, float] | None:
+    """The label a mask of the intruder's shown pixels gets: their box, or None when none are shown
+    or the box is narrower or lower than ``MIN_BOX_PX`` (the rule benches and tests score by too)."""
+    box = pixel_box(mask)
+    if box is None or box[2] - box[0] < MIN_BOX_PX or box[3] - box[1] < MIN_BOX_PX:
+        return None
+    return box
 
 
 def yolo_line(row: dict, cfg: DatasetConfig) -> str:

@@ -39,7 +39,7 @@ def test_shipped_detector_loads_and_ignores_a_blank_sky(backend: str) -> None:
 @pytest.mark.xfail(strict=False, reason="issue 4 open: the shipped weights find 30/36 held-out intruders "
                    "(target 34/36); see agent/vision/MODEL_CARD.md")
 def test_shipped_detector_finds_the_intruder_in_held_out_renders() -> None:
-    from flightsim.dataset import MIN_BOX_PX, pixel_box
+    from flightsim.dataset import label_box
     from flightsim.render.renderer import ChaseRenderer, occluded_share
     from flightsim.render.scene import SceneConfig
     from flightsim.render.views import ViewConfig, intruder_at_pixel, intruder_attitude, sample_chaser
@@ -64,8 +64,8 @@ def test_shipped_detector_finds_the_intruder_in_held_out_renders() -> None:
             if occluded_share(drawn, visible) > 0.2:
                 continue  # behind a tree: nothing to find
             # the truth is the dataset's label: the box of the intruder's pixels the frame shows
-            box = pixel_box(visible)
-            if box is None or min(box[2] - box[0], box[3] - box[1]) < MIN_BOX_PX:
+            box = label_box(visible)
+            if box is None:
                 continue
             frame = renderer.render(chaser, intruder, 0.0)
             tried += 1
