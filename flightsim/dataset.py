@@ -61,6 +61,7 @@ class DatasetConfig:
     image_format: str = "jpg"
     jpeg_quality: int = 90
     empty_fraction: float = 0.1
+    level_fraction: float = 0.0  # share of in-view images with the intruder near the chaser's height
     augment_probability: float = 0.5
     workers: int = 1
     n_trees: int = 1500
@@ -74,6 +75,8 @@ class DatasetConfig:
             raise ValueError(f"--val-fraction must be in [0, 1), got {self.val_fraction}")
         if not 0.0 <= self.empty_fraction <= 1.0:
             raise ValueError(f"--empty-fraction must be in [0, 1], got {self.empty_fraction}")
+        if not 0.0 <= self.level_fraction <= 1.0:
+            raise ValueError(f"--level-fraction must be in [0, 1], got {self.level_fraction}")
         if self.image_format not in ("jpg", "png"):
             raise ValueError(f"--format must be jpg or png, got {self.image_format}")
         if self.images_per_scene < 1 or self.workers < 1:
@@ -162,12 +165,12 @@ def render_example(renderer, aug, cfg: DatasetConfig, index: int) -> tuple[np.nd
     from flightsim.render.camera import camera_pose
     from flightsim.render.renderer import occluded_share
     from flightsim.render.truth import box_from_points
-    from flightsim.render.views import (ViewConfig, intruder_at_pixel, intruder_attitude, sample_chaser, sample_distance,
-                                        sample_hidden_intruder, sample_target_pixel)
+    from flightsim.render.views import (ViewConfig, intruder_at_pixel, intruder_attitude, ray_elevation, sample_chaser,
+                                        sample_distance, sample_hidden_intruder, sample_target_pixel)
     from flightsim.state import Pose
 
     rng = np.random.default_rng([cfg.seed, index])
-    views = ViewConfig()
+    views = ViewConfig(level_fraction=cfg.level_fraction)
     canvas = renderer.camera
     out = (cfg.width, cfg.height)
     empty = bool(rng.uniform() < cfg.empty_fraction)
@@ -177,6 +180,8 @@ def render_example(renderer, aug, cfg: DatasetConfig, index: int) -> tuple[np.nd
     M = affine((canvas.width, canvas.height), out, angle, scale)  # canvas -> output pixels
     M_inv = np.linalg.inv(np.vstack([M, [0.0, 0.0, 1.0]]))[:2]
     time_s = float(rng.uniform(0.0, 600.0))
+    # drawn only when asked for, so that --level-fraction 0 gives the same bytes as before it existed
+    level = views.level_fraction > 0 and not empty and bool(rng.uniform() < views.level_fraction)
     for attempt in range(REDRAWS):
         chaser = sample_chaser(rng, renderer.scene, views)
         distance = sample_distance(rng, views)
@@ -184,8 +189,13 @@ def render_example(renderer, aug, cfg: DatasetConfig, index: int) -> tuple[np.nd
         if empty:
             intruder = sample_hidden_intruder(rng, canvas, chaser, distance, euler)
         else:
-            # Chosen in output pixels, then mapped back onto the canvas the camera renders.
-            u, v = apply_points(M_inv, np.array([sample_target_pixel(rng, out, views)]))[0]
+            # Chosen in output pixels, then mapped back onto the canvas the camera renders; a level
+            # view redraws the pixel until its ray is near horizontal (kept as is if the horizon is
+            # not in the frame).
+            for _ in range(views.level_tries if level else 1):
+                u, v = apply_points(M_inv, np.array([sample_target_pixel(rng, out, views)]))[0]
+                if not level or abs(math.degrees(ray_elevation(canvas, chaser, u, v))) <= views.level_max_deg:
+                    break
             intruder = intruder_at_pixel(canvas, chaser, u, v, distance, euler)
         n, e, d = intruder.position_ned
         ground = float(renderer.scene.terrain_height(n, e))
@@ -351,6 +361,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--val-fraction", type=float, default=0.1, help="share of scenes held out for validation")
     parser.add_argument("--images-per-scene", type=int, default=50, help="images rendered in one scene before the next")
     parser.add_argument("--empty-fraction", type=float, default=0.1, help="share of images with no intruder in view")
+    parser.add_argument("--level-fraction", type=float, default=0.0,
+                        help="share of in-view images with the intruder within 10 deg of the chaser's height "
+                             "(seen against treeline and hills, as in a chase); 0: anywhere in the frame")
     parser.add_argument("--augment", type=float, default=0.5, help="share of images rotated/scaled (0 = none)")
     parser.add_argument("--format", choices=("jpg", "png"), default="jpg")
     parser.add_argument("--jpeg-quality", type=int, default=90)
@@ -363,8 +376,8 @@ def run(args: argparse.Namespace) -> int:
     cfg = DatasetConfig(
         out=args.out, images=args.images, seed=args.seed, width=args.width, height=args.height, hfov_deg=args.hfov,
         val_fraction=args.val_fraction, images_per_scene=args.images_per_scene, image_format=args.format,
-        jpeg_quality=args.jpeg_quality, empty_fraction=args.empty_fraction, augment_probability=args.augment,
-        workers=args.workers,
+        jpeg_quality=args.jpeg_quality, empty_fraction=args.empty_fraction, level_fraction=args.level_fraction,
+        augment_probability=args.augment, workers=args.workers,
     )
     summary = generate(cfg, progress=not args.no_progress)
     log.info("%d images (%d train, %d val, %d without intruder) in %d scenes: %.1f s, %.1f images/s -> %s",

@@ -138,8 +138,38 @@ def test_plan_splits_by_scene() -> None:
     assert plan(DatasetConfig(out="x", images=20000, seed=3)) == p
 
 
+def _elevation_deg(row: dict) -> float:
+    """Elevation of the intruder seen from the chaser (degrees, positive up), from the metadata."""
+    return float(np.degrees(np.arcsin(np.clip((float(row["chaser_d"]) - float(row["intruder_d"]))
+                                              / float(row["distance_m"]), -1, 1))))
+
+
+def test_level_views_put_the_intruder_near_the_chasers_height(dataset: Path, tmp_path: Path) -> None:
+    # The uniform sampling leaves most intruders well above or below the horizon; --level-fraction 1
+    # puts every labelled one within 10 degrees of level (the camera sits 8 cm off the body origin).
+    out = tmp_path / "level"
+    generate(_cfg(out, level_fraction=1.0, empty_fraction=0.0, augment_probability=0.0), progress=False)
+    level = [abs(_elevation_deg(r)) for r in _rows(out) if r["labelled"] == "1"]
+    uniform = [abs(_elevation_deg(r)) for r in _rows(dataset) if r["labelled"] == "1"]
+    assert len(level) >= 10 and max(level) < 11.0
+    assert max(uniform) > 15.0
+
+
+def test_ray_elevation_of_the_image_centre_is_the_camera_pitch() -> None:
+    from flightsim.render.camera import CameraConfig
+    from flightsim.render.views import ray_elevation
+    from flightsim.state import Pose
+
+    cam = CameraConfig(width=W, height=H)
+    for pitch in (-0.3, 0.0, 0.2):
+        chaser = Pose((0.0, 0.0, -10.0), (0.0, pitch, 1.0))
+        centre = ray_elevation(cam, chaser, cam.cx, cam.cy)
+        assert centre == pytest.approx(pitch + np.radians(cam.mount_pitch_deg), abs=1e-6)
+        assert ray_elevation(cam, chaser, cam.cx, 0.0) > centre > ray_elevation(cam, chaser, cam.cx, H)
+
+
 @pytest.mark.parametrize("kw", [dict(images=0), dict(width=0), dict(height=8), dict(val_fraction=1.0),
-                                dict(image_format="bmp"), dict(workers=0)])
+                                dict(image_format="bmp"), dict(workers=0), dict(level_fraction=1.5)])
 def test_bad_settings_are_rejected(kw: dict) -> None:
     with pytest.raises(ValueError):
         DatasetConfig(**{**dict(out="x", images=10), **kw})

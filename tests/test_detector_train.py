@@ -85,3 +85,19 @@ def test_a_box_cut_by_a_crop_or_shift_keeps_its_in_frame_part() -> None:
     widths = [float(b[0, 2] - b[0, 0]) for b in kept if len(b)]
     assert all(2.0 <= v <= 29.0 + 1e-6 for v in widths) and all(b[0, 2] <= 320.0 for b in kept if len(b))
     assert any(v < 0.4 * 29.0 for v in widths)  # a shift that cuts most of the box keeps its visible part
+
+
+def test_several_datasets_train_together(tmp_path) -> None:
+    # `chase detector train --data A --data B`: both folders' images train, both validate, and the
+    # exported sidecar names both (so `chase detector eval` warns on either).
+    a = write_dataset(tmp_path / "a", 12, seed=7)
+    b = write_dataset(tmp_path / "b", 12, seed=8)
+    cfg = TrainConfig(data=(a, b), out=tmp_path / "run", epochs=1, batch=8, seed=3, crop=(96, 64), val_images=8)
+    s = train(cfg)
+    from agent.vision.yolo_data import load_split
+
+    for split in ("train", "val"):
+        per_folder = [len([x for x in load_split(d, split) if not x.ambiguous]) for d in (a, b)]
+        assert min(per_folder) > 0 and s[f"{split}_images"] == sum(per_folder)
+    side = json.loads((tmp_path / "run" / "detector.json").read_text())
+    assert side["trained_on"].split(",") == [str(a), str(b)]

@@ -14,7 +14,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     sub = parser.add_subparsers(dest="detector_command", metavar="{train,eval}")
     sub.required = True
     t = sub.add_parser("train", help="train the detector on a YOLO-layout dataset and export ONNX")
-    t.add_argument("--data", type=Path, required=True, help="dataset folder (images/, labels/, data.yaml)")
+    t.add_argument("--data", type=Path, required=True, action="append",
+                   help="dataset folder (images/, labels/, data.yaml); repeat to train on several together")
     t.add_argument("--out", type=Path, default=Path("/tmp/chase-detector"), help="run folder: checkpoints, metrics, export")
     t.add_argument("--export", type=Path, default=None, help="also write detector.{onnx,json,pt} here (e.g. agent/weights)")
     t.add_argument("--epochs", type=int, default=30)
@@ -55,7 +56,7 @@ def _train(args: argparse.Namespace) -> int:
     crop = None if args.crop.lower() == "none" else tuple(int(v) for v in args.crop.lower().split("x"))
     if crop is not None and (len(crop) != 2 or crop[0] % 16 or crop[1] % 16):
         raise SystemExit(f"--crop must be WxH with multiples of 16, got {args.crop}")
-    cfg = TrainConfig(data=args.data, out=args.out, export=args.export, epochs=args.epochs, batch=args.batch,
+    cfg = TrainConfig(data=tuple(args.data), out=args.out, export=args.export, epochs=args.epochs, batch=args.batch,
                       lr=args.lr, seed=args.seed, threads=args.threads, max_train_images=args.max_train_images,
                       crop=crop, full_frame_p=args.full_frame_p, init=args.init, net=_net_config(args.net))
     summary = train(cfg)
@@ -96,8 +97,8 @@ def _eval(args: argparse.Namespace) -> int:
         kw = {} if args.max_detections is None else {"max_detections": args.max_detections}
         det = CnnDetector(args.weights, backend=args.backend, score_threshold=args.score_threshold, **kw)
         trained_on = _trained_on(det.path)
-        if trained_on and Path(trained_on).resolve() == args.data.resolve():
-            log.warning("%s is the dataset these weights were trained on: use a held-out set", args.data)
+        if trained_on and args.data.resolve() in {Path(p).resolve() for p in trained_on.split(",")}:
+            log.warning("%s is a dataset these weights were trained on: use a held-out set", args.data)
     samples = load_samples(args.data, args.split)
     if args.max_images:
         samples = samples[: args.max_images]

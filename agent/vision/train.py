@@ -25,7 +25,7 @@ log = logging.getLogger(__name__)
 
 @dataclass
 class TrainConfig:
-    data: Path
+    data: Path | tuple[Path, ...]  # one dataset folder, or several trained on together
     out: Path = Path("/tmp/chase-detector")
     export: Path | None = None  # also write detector.{onnx,json,pt} here (e.g. agent/weights)
     epochs: int = 30
@@ -164,14 +164,25 @@ def _lr_at(cfg: TrainConfig, step: int, steps_per_epoch: int) -> float:
     return cfg.lr * 0.5 * (1 + math.cos(math.pi * (step - warm) / max(1, total - warm)))
 
 
+def data_roots(data: Path | str | tuple | list) -> list[Path]:
+    """The dataset folders of ``TrainConfig.data`` (a single folder or several)."""
+    if isinstance(data, (str, Path)):
+        return [Path(data)]
+    roots = [Path(d) for d in data]
+    if not roots:
+        raise ValueError("no dataset folder given")
+    return roots
+
+
 def train(cfg: TrainConfig) -> dict:
     torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
     cfg.out.mkdir(parents=True, exist_ok=True)
     # frames with the intruder in view but unlabelled (< 2 px, mostly hidden) are neither positives
     # nor clean negatives: left out of training and scoring
-    train_s = [s for s in load_split(cfg.data, "train") if not s.ambiguous]
-    val_s = [s for s in load_split(cfg.data, "val") if not s.ambiguous]
+    roots = data_roots(cfg.data)
+    train_s = [s for root in roots for s in load_split(root, "train") if not s.ambiguous]
+    val_s = [s for root in roots for s in load_split(root, "val") if not s.ambiguous]
     # a fixed shuffle, so the per-epoch subset spans every validation scene
     val_s = [val_s[k] for k in np.random.default_rng(12345).permutation(len(val_s))]
     if cfg.max_train_images:
@@ -250,7 +261,7 @@ def train(cfg: TrainConfig) -> dict:
                "tuned_threshold": tuned, "val_at_threshold": score_maps(maps, val_s, thr, cfg.max_detections).to_dict(),
                "config": _jsonable(asdict(cfg))}
     (cfg.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    extra = {"max_detections": cfg.max_detections, "trained_on": str(cfg.data), "train_images": len(train_s), "seed": cfg.seed, "epochs": cfg.epochs,
+    extra = {"max_detections": cfg.max_detections, "trained_on": ",".join(map(str, roots)), "train_images": len(train_s), "seed": cfg.seed, "epochs": cfg.epochs,
              "best_epoch": best_epoch, "train_wall_s": round(wall, 1)}
     save_detector(model, cfg.out, width=w, height=h, score_threshold=thr, extra=extra)
     if cfg.export:

@@ -26,6 +26,13 @@ class ViewConfig:
     edge_margin: float = 0.05  # intruder centres up to this fraction outside the frame: partial views
     partial_fraction: float = 0.2  # share of in-view samples drawn with that margin
     home_radius_m: float = 300.0  # chaser positions, half of them within 80 m of home
+    # Share of in-view samples whose intruder sits near the chaser's own height (the ray to it within
+    # level_max_deg of horizontal), where a chase spends most of its time and the intruder is seen
+    # against the treeline and hills: the shipped detector's weakest views (held-out recall 0.65 at
+    # -10..0 deg, 0.97 above +10 deg). 0 keeps the uniform-pixel sampling and its bytes per seed.
+    level_fraction: float = 0.0
+    level_max_deg: float = 10.0
+    level_tries: int = 24
 
 
 def sample_distance(rng: np.random.Generator, cfg: ViewConfig) -> float:
@@ -67,6 +74,14 @@ def sample_target_pixel(rng: np.random.Generator, out_size: tuple[int, int], cfg
     if rng.uniform() < cfg.partial_fraction:
         return float(rng.uniform(-m, 1 + m) * w), float(rng.uniform(-m, 1 + m) * h)
     return float(rng.uniform(0.0, 1.0) * w), float(rng.uniform(0.0, 1.0) * h)
+
+
+def ray_elevation(camera: CameraConfig, chaser: Pose, u: float, v: float) -> float:
+    """Elevation (radians, positive up) of the camera ray through continuous pixel (u, v)."""
+    cam = camera_pose(camera, chaser)
+    ray_gl = np.array([(u - camera.cx) / camera.fx, -(v - camera.cy) / camera.fy, -1.0])
+    ray = cam.R_world_gl @ (ray_gl / np.linalg.norm(ray_gl))
+    return float(math.asin(max(-1.0, min(1.0, -ray[2]))))
 
 
 def sample_hidden_intruder(rng: np.random.Generator, camera: CameraConfig, chaser: Pose, distance: float,
