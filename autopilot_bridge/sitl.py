@@ -360,8 +360,17 @@ class MissionDriver:
     """Step hook: feeds the mission player's setpoint to the intruder's GUIDED API each outer loop.
 
     It drives only while the intruder is armed, airborne and in GUIDED (as a companion computer
-    would), so a fresh boot on the ground stays there.
+    would), so a fresh boot on the ground stays there. While it drives, the intruder (sysid 2) reports
+    whether an evasion is running as NAMED_VALUE_INT "EVADING" (0/1): at once when it changes and at
+    1 Hz besides, so a ground station or `chase replay` that joins late still learns it.
     """
+
+    EVADING_NAME = "EVADING"
+    EVADING_PERIOD_S = 1.0
+
+    def __init__(self) -> None:
+        self._evading: bool | None = None
+        self._next_report_s = 0.0
 
     def before_step(self, sitl: Sitl, t: float) -> None:
         player = sitl.player
@@ -371,6 +380,7 @@ class MissionDriver:
         if player is None or not ap.outer_due or not ap.armed or ap.land_complete or not ap.in_guided_mode():
             return
         sp = player.update(t, sitl.world.vehicles["intruder"].state, sitl.world.vehicles["chaser"].state)
+        self._report_evading(sitl, t, bool(sp.evading))
         from autopilot_bridge.modes import YawRequest
 
         yaw = YawRequest("angle", float(sp.yaw_rad)) if sp.yaw_rad is not None else YawRequest()
@@ -384,8 +394,15 @@ class MissionDriver:
         elif sp.position_ned is not None:
             g.set_destination(np.asarray(sp.position_ned, dtype=float), yaw)
 
+    def _report_evading(self, sitl: Sitl, t: float, evading: bool) -> None:
+        if evading == self._evading and t < self._next_report_s:
+            return
+        self._evading, self._next_report_s = evading, t + self.EVADING_PERIOD_S
+        vc = sitl.vehicles["intruder"]
+        vc.send(mavlink.MAVLink_named_value_int_message(vc.view.boot_ms(t), self.EVADING_NAME.encode(), int(evading)))
+
     def on_reset(self, sitl: Sitl, seed: int) -> None:
-        pass
+        self._evading, self._next_report_s = None, 0.0
 
 
 # --- CLI ----------------------------------------------------------------------------------------

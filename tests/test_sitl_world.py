@@ -350,6 +350,9 @@ def test_mission_player_drives_the_intruder(sitl_factory) -> None:
     moved = math.hypot(intr[-1].x - intr[0].x, intr[-1].y - intr[0].y)
     assert moved > 3.0, f"the intruder moved only {moved:.1f} m"
     assert math.hypot(chaser[-1].vx, chaser[-1].vy) < 0.2  # the chaser holds (nobody commands it)
+    # the intruder says whether it is evading (straight_line never does), about once a second
+    evading = [m for m in of(msgs, "NAMED_VALUE_INT", 2) if m.name.rstrip("\x00") == "EVADING"]
+    assert 8 <= len(evading) <= 12 and {m.value for m in evading} == {0}
     again = of(episode(), "LOCAL_POSITION_NED", 2)
     assert [(m.x, m.y, m.z) for m in again] == [(m.x, m.y, m.z) for m in intr]
 
