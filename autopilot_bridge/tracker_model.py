@@ -17,7 +17,11 @@ from flightsim.render.truth import TruthBox
 
 @dataclass(frozen=True, slots=True)
 class TrackerModel:
-    """Noise, miss and false-alarm model. Defaults are close to the shipped detector at 320x240.
+    """Noise, miss and false-alarm model. The defaults are a good detector's, not the shipped one's:
+    that misses ~12 % of in-view frames in a vision chase, in streaks (against the treeline), and
+    holds false alarms for many frames (agent/vision/MODEL_CARD.md), so tracker mode is the
+    optimistic proxy. Independent misses alone are not what hurts: the shipped policy and the PID
+    still track 10/10 and 9/10 of ``chase eval --seed 2026`` episodes 1-10 at ``--tracker-miss 0.15``.
 
     miss_probability: chance a visible, well-sized target is not reported in a frame.
     small_box_px: boxes narrower than this (pixels) are missed with ``small_miss_probability``.
