@@ -7,7 +7,9 @@ the vehicle reads (``vehicle.add_listener``) and are asked for the box once per 
 - ``TrackerSource``: CAMERA_TRACKING_IMAGE_STATUS from the camera component; asks for it with
   SET_MESSAGE_INTERVAL at ``rate_hz`` (how MAVLink cameras are told a rate).
 - ``VisionSource``: image transmission protocol frames (``agent.frames.FrameReceiver``), the newest
-  frame of the step through the detector, then ``BoxFilter`` (the paper's filtered box).
+  frame of the step through the detector, then ``BoxFilter`` (the paper's filtered box). While the
+  filter tracks a small box, the detector also looks at a zoomed region around the box it expects
+  (``agent.vision.roi_zoom``).
 
 A box is used for at most ``max_age_steps`` steps without a fresh report; after that it is "not
 in view" (a camera that stopped talking must not freeze the last box into the observation).
@@ -101,10 +103,14 @@ class VisionSource:
     """Frames over MAVLink -> detector -> BoxFilter. ``detector`` has ``detect(rgb) -> [Detection]``."""
 
     def __init__(self, detector: Any, *, camera_sysid: int = 1, camera_compid: int = CAMERA_COMPID,
-                 jpg_quality: int = 75, max_age_steps: int = 1, box_filter: Any = None) -> None:
+                 jpg_quality: int = 75, max_age_steps: int = 1, box_filter: Any = None,
+                 zoom: Any = "default") -> None:
         from agent.vision.box_filter import BoxFilter  # vision pieces only when frames are used
+        from agent.vision.roi_zoom import ZoomConfig
 
         self.detector = detector
+        self.zoom = ZoomConfig() if zoom == "default" else zoom  # None: full-frame pass only
+        self.zoomed_passes = 0
         self.receiver = FrameReceiver(camera_sysid, camera_compid, jpg_quality=jpg_quality)
         self.filter = box_filter if box_filter is not None else BoxFilter()
         self.max_age_steps = max_age_steps
@@ -138,6 +144,15 @@ class VisionSource:
         self._last_index = frame.index
         self.last_frame = frame
         self.last_detections = self.detector.detect(frame.image)
+        if self.zoom is not None:
+            from agent.vision.roi_zoom import merge, wants_zoom, zoom_detect
+
+            predicted = self.filter.predicted_box(float(gap))
+            if wants_zoom(predicted, self.zoom):
+                centre = ((predicted[0] + predicted[2]) / 2, (predicted[1] + predicted[3]) / 2)
+                zoomed = zoom_detect(self.detector, frame.image, centre, self.zoom)
+                self.last_detections = merge(self.last_detections, zoomed, self.zoom.merge_iou)
+                self.zoomed_passes += 1
         filtered = self.filter.update(self.last_detections, dt=float(gap))
         self.frames_processed += 1
         self._age = 0

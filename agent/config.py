@@ -37,6 +37,9 @@ def add_env_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--source", choices=("tracker", "vision"), default="tracker",
                    help="observation source: the camera's onboard tracker, or frames + detector")
     g.add_argument("--detector", default=None, help="vision: detector weights (default: the shipped one)")
+    g.add_argument("--roi-zoom", type=float, default=2.0, metavar="FACTOR",
+                   help="vision: also run the detector on the region around a small tracked box, zoomed "
+                        "FACTOR times (default 2; 0: full frame only, ~1.5x faster)")
     g.add_argument("--control-period", type=float, default=0.1, help="seconds of simulated time per step")
     g.add_argument("--action-scale", choices=("default", "paper"), default="default",
                    help="action limits: default (8/3/3 m/s, 90 deg/s) or paper (1 m/s, 1 rad/s)")
@@ -49,6 +52,7 @@ def env_config_from_args(args: argparse.Namespace, url: str) -> EnvConfig:
         sysid=args.sysid,
         source=args.source,
         detector_weights=args.detector,
+        roi_zoom=args.roi_zoom,
         control_period_s=args.control_period,
         action_scale=ActionScale.preset(args.action_scale),
         reward=RewardConfig(max_steps=args.max_steps),

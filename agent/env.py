@@ -55,6 +55,7 @@ class EnvConfig:
     tracker_hz: float = 15.0
     jpg_quality: int = 75
     detector_weights: str | None = None  # vision: None = the shipped detector
+    roi_zoom: float = 2.0  # vision: zoom of the second detector pass around a small tracked box (0: none)
     camera_sysid: int = wc.CHASER_SYSID
     camera_compid: int = wc.CAMERA_COMPID
     connect_timeout_s: float = 20.0
@@ -94,12 +95,15 @@ def make_source(cfg: EnvConfig, detector: Any = None) -> BoxSource:
     if cfg.source == "tracker":
         aspect = 4.0 / 3.0
         return TrackerSource(cfg.camera_sysid, cfg.camera_compid, cfg.tracker_hz, cfg.max_box_age_steps, aspect)
+    from agent.vision.roi_zoom import zoom_from_factor
+
     if detector is None:
         from agent.vision.cnn_detector import CnnDetector
 
         detector = CnnDetector(cfg.detector_weights)
     return VisionSource(detector, camera_sysid=cfg.camera_sysid, camera_compid=cfg.camera_compid,
-                        jpg_quality=cfg.jpg_quality, max_age_steps=cfg.max_box_age_steps)
+                        jpg_quality=cfg.jpg_quality, max_age_steps=cfg.max_box_age_steps,
+                        zoom=zoom_from_factor(cfg.roi_zoom))
 
 
 class ChaseEnv(gym.Env):

@@ -50,6 +50,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="a cooperative intruder's sysid, for logging the true distance only")
     parser.add_argument("--source", choices=("tracker", "vision"), default="tracker")
     parser.add_argument("--detector", default=None, help="vision: detector weights")
+    parser.add_argument("--roi-zoom", type=float, default=2.0, metavar="FACTOR",
+                        help="vision: zoom of a second detector pass around a small tracked box (0: none)")
     parser.add_argument("--camera-sysid", type=int, default=None, help="camera's system id (default: the chaser's)")
     parser.add_argument("--camera-compid", type=int, default=wc.CAMERA_COMPID)
     parser.add_argument("--action-scale", choices=("default", "paper", "policy"), default="policy",
@@ -137,13 +139,16 @@ def run(args: argparse.Namespace) -> int:
             source: Any = TrackerSource(camera_sysid or 1, args.camera_compid, 1.0 / args.control_period)
         else:
             from agent.vision.cnn_detector import CnnDetector
+            from agent.vision.roi_zoom import zoom_from_factor
 
             try:
+                zoom = zoom_from_factor(args.roi_zoom)
                 detector = CnnDetector(args.detector)
             except (FileNotFoundError, ValueError) as exc:
-                log.error("refusing to fly: no detector for --source vision: %s", exc)
+                log.error("refusing to fly with --source vision: %s", exc)
                 return EXIT_REFUSED
-            source = VisionSource(detector, camera_sysid=camera_sysid or 1, camera_compid=args.camera_compid)
+            source = VisionSource(detector, camera_sysid=camera_sysid or 1, camera_compid=args.camera_compid,
+                                  zoom=zoom)
         try:
             if camera_sysid is None and args.sysid is not None:
                 _retarget_camera(source, args.sysid)

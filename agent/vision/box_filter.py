@@ -110,6 +110,14 @@ class BoxFilter:
         self.score = det.score
 
     # -- public --------------------------------------------------------------------------------
+    def predicted_box(self, dt: float = 1.0) -> Box | None:
+        """Where the track expects the box ``dt`` frames on (the state is left as it is)."""
+        if self.x is None:
+            return None
+        cx, cy, w, h = self.x[:4] + dt * self.x[4:8]
+        w, h = max(w, self.config.min_size), max(h, self.config.min_size)
+        return (float(cx - w / 2), float(cy - h / 2), float(cx + w / 2), float(cy + h / 2))
+
     def update(self, detections: list[Detection] | Detection | None, dt: float = 1.0) -> FilteredBox | None:
         """Feed one frame's detections (any number, or None); return the filtered box or None."""
         if isinstance(detections, Detection):
