@@ -1,13 +1,13 @@
 """A second, zoomed detector pass where the box filter expects a small intruder.
 
 A chase keeps the intruder 5-15 m away, where it is 5-15 px wide at 320x240 and seen against the
-treeline: the full-frame detector's weakest case (level held-out set, seed 1002: recall 0.75 at
-5-10 m, 0.56 at 10-15 m). The same detector run on the image region around the track's predicted
-box, cut to 1/factor of the frame and scaled back up to the detector's input, sees the intruder
-factor times larger, where it does well (same set, ROI centred within ~8 px of the intruder: recall
-0.89 at 5-10 m, 0.73 at 10-15 m; with the full frame, 0.92 and 0.78). A zoomed pass on an empty
-region false-alarms about as often as a full frame (5-6 %). Costs one more detector pass per frame
-while a small box is tracked.
+treeline: the full-frame detector's weakest case (shipped weights, level held-out set, seed 1002:
+recall 0.70 at 5-10 m, 0.55 at 10-15 m). The same detector run on the image region around the
+track's predicted box, cut to 1/factor of the frame and scaled back up to the detector's input,
+sees the intruder factor times larger, where it does well (same set, region centred within ~8 px
+of the intruder: 0.88 and 0.72; together with the full frame 0.90 and 0.76; 2-15 m 0.75 -> 0.89).
+A zoomed pass on an empty region false-alarms no more often than a full frame (4.5 % vs 5.6 %).
+Costs one more detector pass per frame while a small box is tracked.
 """
 
 from __future__ import annotations
