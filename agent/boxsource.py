@@ -7,9 +7,9 @@ the vehicle reads (``vehicle.add_listener``) and are asked for the box once per 
 - ``TrackerSource``: CAMERA_TRACKING_IMAGE_STATUS from the camera component; asks for it with
   SET_MESSAGE_INTERVAL at ``rate_hz`` (how MAVLink cameras are told a rate).
 - ``VisionSource``: image transmission protocol frames (``agent.frames.FrameReceiver``), the newest
-  frame of the step through the detector, then ``BoxFilter`` (the paper's filtered box). While the
-  filter tracks a small box, the detector also looks at a zoomed region around the box it expects
-  (``agent.vision.roi_zoom``).
+  frame of the step through the detector, then ``BoxFilter`` (the paper's filtered box). Optionally
+  (``zoom``), while the filter tracks a small box, the detector also looks at a zoomed region around
+  the box it expects (``agent.vision.roi_zoom``).
 
 A box is used for at most ``max_age_steps`` steps without a fresh report; after that it is "not
 in view" (a camera that stopped talking must not freeze the last box into the observation).
@@ -104,12 +104,10 @@ class VisionSource:
 
     def __init__(self, detector: Any, *, camera_sysid: int = 1, camera_compid: int = CAMERA_COMPID,
                  jpg_quality: int = 75, max_age_steps: int = 1, box_filter: Any = None,
-                 zoom: Any = "default") -> None:
+                 zoom: Any = None) -> None:
         from agent.vision.box_filter import BoxFilter  # vision pieces only when frames are used
-        from agent.vision.roi_zoom import ZoomConfig
-
         self.detector = detector
-        self.zoom = ZoomConfig() if zoom == "default" else zoom  # None: full-frame pass only
+        self.zoom = zoom  # an agent.vision.roi_zoom.ZoomConfig, or None: the full-frame pass only
         self.zoomed_passes = 0
         self.receiver = FrameReceiver(camera_sysid, camera_compid, jpg_quality=jpg_quality)
         self.filter = box_filter if box_filter is not None else BoxFilter()

@@ -37,9 +37,9 @@ def add_env_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--source", choices=("tracker", "vision"), default="tracker",
                    help="observation source: the camera's onboard tracker, or frames + detector")
     g.add_argument("--detector", default=None, help="vision: detector weights (default: the shipped one)")
-    g.add_argument("--roi-zoom", type=float, default=2.0, metavar="FACTOR",
+    g.add_argument("--roi-zoom", type=float, default=0.0, metavar="FACTOR",
                    help="vision: also run the detector on the region around a small tracked box, zoomed "
-                        "FACTOR times (default 2; 0: full frame only, ~1.5x faster)")
+                        "FACTOR times, e.g. 2 (default 0: the full frame only; see agent/vision/roi_zoom.py)")
     g.add_argument("--control-period", type=float, default=0.1, help="seconds of simulated time per step")
     g.add_argument("--action-scale", choices=("default", "paper"), default="default",
                    help="action limits: default (8/3/3 m/s, 90 deg/s) or paper (1 m/s, 1 rad/s)")

@@ -55,7 +55,7 @@ class EnvConfig:
     tracker_hz: float = 15.0
     jpg_quality: int = 75
     detector_weights: str | None = None  # vision: None = the shipped detector
-    roi_zoom: float = 2.0  # vision: zoom of the second detector pass around a small tracked box (0: none)
+    roi_zoom: float = 0.0  # vision: zoom of a second detector pass around a small tracked box (0: none)
     camera_sysid: int = wc.CHASER_SYSID
     camera_compid: int = wc.CAMERA_COMPID
     connect_timeout_s: float = 20.0

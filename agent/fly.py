@@ -50,8 +50,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="a cooperative intruder's sysid, for logging the true distance only")
     parser.add_argument("--source", choices=("tracker", "vision"), default="tracker")
     parser.add_argument("--detector", default=None, help="vision: detector weights")
-    parser.add_argument("--roi-zoom", type=float, default=2.0, metavar="FACTOR",
-                        help="vision: zoom of a second detector pass around a small tracked box (0: none)")
+    parser.add_argument("--roi-zoom", type=float, default=0.0, metavar="FACTOR",
+                        help="vision: zoom of a second detector pass around a small tracked box, e.g. 2 "
+                             "(default 0: none)")
     parser.add_argument("--camera-sysid", type=int, default=None, help="camera's system id (default: the chaser's)")
     parser.add_argument("--camera-compid", type=int, default=wc.CAMERA_COMPID)
     parser.add_argument("--action-scale", choices=("default", "paper", "policy"), default="policy",

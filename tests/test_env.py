@@ -84,9 +84,10 @@ class DarkBlobDetector:
         return [Detection((float(x), float(y), float(x + w), float(y + h)), 0.9)] if w and h else []
 
 
-def test_vision_source_reassembles_frames_and_detects() -> None:
+def _vision_boxes(roi_zoom: float) -> tuple[list, int]:
     port = _free_port()
-    env = ChaseEnv(EnvConfig(url=f"udpin:127.0.0.1:{port}", source="vision"), detector=DarkBlobDetector())
+    env = ChaseEnv(EnvConfig(url=f"udpin:127.0.0.1:{port}", source="vision", roi_zoom=roi_zoom),
+                   detector=DarkBlobDetector())
     sim = FakeLockstepSim(port).start()
     try:
         obs, info = env.reset(options={"sim_seed": 5})
@@ -94,11 +95,26 @@ def test_vision_source_reassembles_frames_and_detects() -> None:
         for _ in range(10):
             obs, r, term, trunc, info = env.step(np.zeros(4, np.float32))
             boxes.append(info["box"])
-        assert all(b is not None for b in boxes[2:])
         stats = env.source.receiver.stats
         assert stats.completed >= 10 and stats.lost == 0 and env.source.frames_processed >= 10
-        x0, y0, x1, y1 = boxes[-1]
-        assert 0 <= x0 < x1 <= 1 and 0 <= y0 < y1 <= 1
+        return boxes, env.source.zoomed_passes
     finally:
         env.close()
         sim.close()
+
+
+def test_vision_source_reassembles_frames_and_detects() -> None:
+    boxes, zoomed = _vision_boxes(0.0)
+    assert all(b is not None for b in boxes[2:]) and zoomed == 0
+    x0, y0, x1, y1 = boxes[-1]
+    assert 0 <= x0 < x1 <= 1 and 0 <= y0 < y1 <= 1
+
+
+def test_vision_source_zoomed_pass_agrees_with_the_full_frame() -> None:
+    # --roi-zoom 2: the detector also sees the 2x region around the tracked (small) box; its boxes,
+    # mapped back to the frame, land where the full-frame pass put them
+    plain, _ = _vision_boxes(0.0)
+    zoomed_boxes, zoomed = _vision_boxes(2.0)
+    assert zoomed >= 5
+    for a, b in zip(plain[2:], zoomed_boxes[2:]):
+        assert b is not None and np.allclose(a, b, atol=0.02), (a, b)
