@@ -36,7 +36,7 @@ def test_shipped_detector_loads_and_ignores_a_blank_sky(backend: str) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=False, reason="issue 4 open: the shipped weights find 30/36 held-out intruders "
+@pytest.mark.xfail(strict=False, reason="issue 4 open: the shipped weights find 31/36 held-out intruders "
                    "(target 34/36); see agent/vision/MODEL_CARD.md")
 def test_shipped_detector_finds_the_intruder_in_held_out_renders() -> None:
     from flightsim.dataset import label_box
