@@ -106,6 +106,7 @@ class VisionSource:
                  jpg_quality: int = 75, max_age_steps: int = 1, box_filter: Any = None,
                  zoom: Any = None) -> None:
         from agent.vision.box_filter import BoxFilter  # vision pieces only when frames are used
+
         self.detector = detector
         self.zoom = zoom  # an agent.vision.roi_zoom.ZoomConfig, or None: the full-frame pass only
         self.zoomed_passes = 0
