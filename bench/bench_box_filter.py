@@ -112,7 +112,8 @@ def main() -> int:
     renderer = ChaseRenderer(SceneConfig(seed=args.seed))
     rng = np.random.default_rng(args.seed)
     variants = {"default": BoxFilterConfig(), "coast 10": replace(BoxFilterConfig(), max_coast=10),
-                "no gate": replace(BoxFilterConfig(), gate_chi2=1e9)}
+                "no gate": replace(BoxFilterConfig(), gate_chi2=1e9),
+                "no gate floor": replace(BoxFilterConfig(), gate_floor_px=0.0)}
     results: dict[str, dict] = {}
     for condition, (miss, fa) in {"detector as is": (0.0, 0.0), f"+ misses {args.miss} / false alarms {args.fa}": (args.miss, args.fa)}.items():
         truths, raw, filt = [], [], {k: [] for k in variants}

@@ -98,3 +98,22 @@ def test_a_first_frame_false_alarm_does_not_hold_the_box_against_the_intruder() 
     for k in range(1, 4):  # confirmed now: the same far jump is gated out again
         f.update([_det(160 + k, 118)])
     assert f.update([_det(20, 190, score=0.99)]).coasted
+
+
+def test_gate_floor_keeps_a_small_box_the_camera_swung_away() -> None:
+    # A 5 px intruder tracked still, then moved 25 px in one frame (the chaser yawed): the covariance
+    # gate alone calls that a miss and coasts; the pixel floor (default 40 px) follows it, while a
+    # detection 100 px away is still no match for a confirmed track.
+    from dataclasses import replace
+
+    def track(cfg: BoxFilterConfig) -> BoxFilter:
+        f = BoxFilter(cfg)
+        for _ in range(5):
+            f.update([Detection((100.0, 100.0, 105.0, 104.0), 0.8)])
+        return f
+
+    jump = [Detection((125.0, 100.0, 130.0, 104.0), 0.8)]
+    assert track(BoxFilterConfig()).update(jump).coasted is False
+    assert track(replace(BoxFilterConfig(), gate_floor_px=0.0)).update(jump).coasted is True
+    far = [Detection((200.0, 100.0, 205.0, 104.0), 0.8)]
+    assert track(BoxFilterConfig()).update(far).coasted is True

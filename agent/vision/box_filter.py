@@ -5,8 +5,11 @@ State [cx, cy, w, h, vcx, vcy, vw, vh] in pixels and pixels per frame. It
   fraction of a pixel, a 100 px one by several),
 - bridges short misses by predicting ("coasting") for up to ``max_coast`` frames, then drops the track,
 - rejects implausible jumps: a detection whose Mahalanobis distance to the prediction exceeds the
-  gate is ignored (treated as a miss), so one false alarm elsewhere in the image does not yank the
-  box; after the track is dropped the next detection starts a new one,
+  gate, and whose centre is farther than ``gate_floor_px`` from the predicted one, is ignored
+  (treated as a miss), so one false alarm elsewhere in the image does not yank the box; after the
+  track is dropped the next detection starts a new one. The floor matters for small boxes: their
+  covariance gate is a few pixels, and without it the filter coasted away from a 5 px intruder the
+  chaser's own yaw had moved 20-40 px, while the detector still had it,
 - does not lock onto a false alarm: a track that has not yet been confirmed by a second matched
   detection (``confirm_hits``) is replaced at once by a detection outside its gate (measured in the
   vision chase: a first-frame false alarm on the grass held the box for 5 frames while the true
@@ -15,6 +18,7 @@ State [cx, cy, w, h, vcx, vcy, vw, vh] in pixels and pixels per frame. It
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,6 +39,11 @@ class BoxFilterConfig:
     accel_abs: float = 0.5
     init_vel_std: float = 8.0  # px/frame: the velocity is unknown when a track starts
     min_size: float = 1.0
+    # A detection whose centre is this near the predicted centre is in the gate whatever the
+    # covariance says: a small box's Kalman gate is a few pixels, while a yawing chaser moves the
+    # intruder 10-40 px a frame (90 deg/s at 15 fps is ~21 px at 320 px / 90 deg). Measured in the
+    # vision chase (seed 2026 eps 1-10): 0 -> 40 px raised the truly-in-view share 64 -> 75 %.
+    gate_floor_px: float = 40.0
 
 
 @dataclass(frozen=True)
@@ -99,6 +108,12 @@ class BoxFilter:
         y = z - _H @ self.x
         return float(y @ np.linalg.solve(S, y))
 
+    def _near(self, det: Detection) -> bool:
+        if self.config.gate_floor_px <= 0:
+            return False
+        cx, cy = det.center
+        return math.hypot(cx - self.x[0], cy - self.x[1]) <= self.config.gate_floor_px
+
     def _correct(self, det: Detection) -> None:
         z = _measurement(det)
         S = _H @ self.P @ _H.T + self._R(self._scale())
@@ -128,7 +143,7 @@ class BoxFilter:
             return self._start_on_best(dets) if dets else None
         self._predict(dt)
         gated = [(self.mahalanobis2(d), d) for d in dets]
-        gated = [(m, d) for m, d in gated if m <= self.config.gate_chi2]
+        gated = [(m, d) for m, d in gated if m <= self.config.gate_chi2 or self._near(d)]
         if gated:
             self._correct(min(gated, key=lambda md: md[0])[1])
             return self.output(coasted=False)
