@@ -61,10 +61,15 @@ def intruder_attitude(rng: np.random.Generator) -> tuple[float, float, float]:
 def intruder_at_pixel(camera: CameraConfig, chaser: Pose, u: float, v: float, distance: float,
                       euler: tuple[float, float, float]) -> Pose:
     """The intruder whose origin projects to continuous pixel (u, v) at ``distance`` from the camera."""
+    origin, ray = pixel_ray(camera, chaser, u, v)
+    return Pose(tuple(map(float, origin + distance * ray)), euler)
+
+
+def pixel_ray(camera: CameraConfig, chaser: Pose, u: float, v: float) -> tuple[np.ndarray, np.ndarray]:
+    """(camera centre, unit direction) in NED of the ray through continuous pixel (u, v)."""
     cam = camera_pose(camera, chaser)
     ray_gl = np.array([(u - camera.cx) / camera.fx, -(v - camera.cy) / camera.fy, -1.0])
-    ray = cam.R_world_gl @ (ray_gl / np.linalg.norm(ray_gl))
-    return Pose(tuple(map(float, cam.position_ned + distance * ray)), euler)
+    return cam.position_ned, cam.R_world_gl @ (ray_gl / np.linalg.norm(ray_gl))
 
 
 def sample_target_pixel(rng: np.random.Generator, out_size: tuple[int, int], cfg: ViewConfig) -> tuple[float, float]:
@@ -78,9 +83,7 @@ def sample_target_pixel(rng: np.random.Generator, out_size: tuple[int, int], cfg
 
 def ray_elevation(camera: CameraConfig, chaser: Pose, u: float, v: float) -> float:
     """Elevation (radians, positive up) of the camera ray through continuous pixel (u, v)."""
-    cam = camera_pose(camera, chaser)
-    ray_gl = np.array([(u - camera.cx) / camera.fx, -(v - camera.cy) / camera.fy, -1.0])
-    ray = cam.R_world_gl @ (ray_gl / np.linalg.norm(ray_gl))
+    _, ray = pixel_ray(camera, chaser, u, v)
     return float(math.asin(max(-1.0, min(1.0, -ray[2]))))
 
 
