@@ -9,7 +9,9 @@ the vehicle reads (``vehicle.add_listener``) and are asked for the box once per 
 - ``VisionSource``: image transmission protocol frames (``agent.frames.FrameReceiver``), the newest
   frame of the step through the detector, then ``BoxFilter`` (the paper's filtered box). Optionally
   (``zoom``), while the filter tracks a small box, the detector also looks at a zoomed region around
-  the box it expects (``agent.vision.roi_zoom``).
+  the box it expects (``agent.vision.roi_zoom``). With ``ego_motion`` (the default) the filter's
+  track is first turned by the camera's rotation since the last frame (``agent.vision.ego_motion``:
+  the frame's CAMERA_IMAGE_CAPTURED attitude, else the autopilot's latest ATTITUDE).
 
 A box is used for at most ``max_age_steps`` steps without a fresh report; after that it is "not
 in view" (a camera that stopped talking must not freeze the last box into the observation).
@@ -18,6 +20,7 @@ in view" (a camera that stopped talking must not freeze the last box into the ob
 from __future__ import annotations
 
 import logging
+import math
 from typing import Any, Protocol
 
 from agent.frames import CAMERA_COMPID, Frame, FrameReceiver
@@ -27,6 +30,7 @@ from agent.tracker import TrackerReader
 log = logging.getLogger(__name__)
 
 MSG_CAMERA_TRACKING_IMAGE_STATUS = 275
+AUTOPILOT_COMPID = 1
 
 
 class BoxSource(Protocol):
@@ -104,11 +108,18 @@ class VisionSource:
 
     def __init__(self, detector: Any, *, camera_sysid: int = 1, camera_compid: int = CAMERA_COMPID,
                  jpg_quality: int = 75, max_age_steps: int = 1, box_filter: Any = None,
-                 zoom: Any = None) -> None:
+                 zoom: Any = None, ego_motion: Any = "default") -> None:
         from agent.vision.box_filter import BoxFilter  # vision pieces only when frames are used
+        from agent.vision.ego_motion import EgoMotionConfig
 
         self.detector = detector
         self.zoom = zoom  # an agent.vision.roi_zoom.ZoomConfig, or None: the full-frame pass only
+        # an agent.vision.ego_motion.EgoMotionConfig, or None: the filter sees raw pixel motion
+        self.ego_motion = EgoMotionConfig() if ego_motion == "default" else ego_motion
+        self.camera_sysid = camera_sysid
+        self._attitude: tuple[float, float, float] | None = None  # latest ATTITUDE (roll, pitch, yaw)
+        self._last_rotation: Any = None  # world-from-body at the last processed frame
+        self.warps_applied = 0
         self.zoomed_passes = 0
         self.receiver = FrameReceiver(camera_sysid, camera_compid, jpg_quality=jpg_quality)
         self.filter = box_filter if box_filter is not None else BoxFilter()
@@ -122,7 +133,13 @@ class VisionSource:
 
     def attach(self, vehicle: Any) -> None:
         vehicle.add_listener(self.receiver.handle)
+        vehicle.add_listener(self._on_message)
         self.receiver.start(vehicle.mav)
+
+    def _on_message(self, msg: Any) -> None:
+        if (msg.get_type() == "ATTITUDE" and msg.get_srcComponent() == AUTOPILOT_COMPID
+                and (self.camera_sysid is None or msg.get_srcSystem() == self.camera_sysid)):
+            self._attitude = (float(msg.roll), float(msg.pitch), float(msg.yaw))
 
     def reset(self) -> None:
         self.receiver.reset()
@@ -130,6 +147,20 @@ class VisionSource:
         self._age = 0
         self._box = None
         self._last_index = None
+        self._last_rotation = None
+
+    def _compensate_ego_motion(self, frame: Frame) -> None:
+        """Turn the filter's track by the camera's rotation since the last processed frame."""
+        from agent.vision.ego_motion import PixelWarp, matrix_from_euler, matrix_from_quaternion
+
+        rotation = matrix_from_quaternion(frame.attitude_q) if frame.attitude_q is not None else None
+        if rotation is None and self._attitude is not None and all(map(math.isfinite, self._attitude)):
+            rotation = matrix_from_euler(*self._attitude)
+        if rotation is not None and self._last_rotation is not None and self.filter.active:
+            self.filter.apply_warp(PixelWarp(self._last_rotation, rotation, frame.width, frame.height,
+                                             self.ego_motion))
+            self.warps_applied += 1
+        self._last_rotation = rotation
 
     def box(self) -> Box | None:
         frames = self.receiver.pop_frames()
@@ -142,6 +173,8 @@ class VisionSource:
         gap = 1 if self._last_index is None else max(1, frame.index - self._last_index)
         self._last_index = frame.index
         self.last_frame = frame
+        if self.ego_motion is not None:
+            self._compensate_ego_motion(frame)
         self.last_detections = self.detector.detect(frame.image)
         if self.zoom is not None:
             from agent.vision.roi_zoom import merge, wants_zoom, zoom_detect

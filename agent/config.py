@@ -40,6 +40,9 @@ def add_env_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--roi-zoom", type=float, default=0.0, metavar="FACTOR",
                    help="vision: also run the detector on the region around a small tracked box, zoomed "
                         "FACTOR times, e.g. 2 (default 0: the full frame only; see agent/vision/roi_zoom.py)")
+    g.add_argument("--no-ego-motion", action="store_true",
+                   help="vision: do not turn the box filter's track by the camera's own rotation "
+                        "(see agent/vision/ego_motion.py)")
     g.add_argument("--control-period", type=float, default=0.1, help="seconds of simulated time per step")
     g.add_argument("--action-scale", choices=("default", "paper"), default="default",
                    help="action limits: default (8/3/3 m/s, 90 deg/s) or paper (1 m/s, 1 rad/s)")
@@ -53,6 +56,7 @@ def env_config_from_args(args: argparse.Namespace, url: str) -> EnvConfig:
         source=args.source,
         detector_weights=args.detector,
         roi_zoom=args.roi_zoom,
+        ego_motion=not args.no_ego_motion,
         control_period_s=args.control_period,
         action_scale=ActionScale.preset(args.action_scale),
         reward=RewardConfig(max_steps=args.max_steps),

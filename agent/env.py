@@ -56,14 +56,16 @@ class EnvConfig:
     jpg_quality: int = 75
     detector_weights: str | None = None  # vision: None = the shipped detector
     roi_zoom: float = 0.0  # vision: zoom of a second detector pass around a small tracked box (0: none)
+    ego_motion: bool = True  # vision: turn the box filter's track by the camera's rotation between frames
     camera_sysid: int = wc.CHASER_SYSID
     camera_compid: int = wc.CAMERA_COMPID
     connect_timeout_s: float = 20.0
     max_box_age_steps: int = 1
     reset_settle_steps: int = 1  # control periods simulated after CMD_RESET before the first observation
-    # Ground truth for ``info["truly_in_view"]`` only (never the observation): the camera's geometry
-    # (the SITL camera's defaults; set them to match ``chase sitl --camera-hfov``).
+    # The camera's geometry, for ``info["truly_in_view"]`` (ground truth, never the observation) and
+    # the vision path's ego-motion warp (the SITL camera's defaults; match ``chase sitl --camera-hfov``).
     camera_hfov_deg: float = 90.0
+    camera_mount_pitch_deg: float = 0.0  # ego-motion only
     camera_aspect: float = 4.0 / 3.0
     true_view_range_m: float = 40.0
 
@@ -95,6 +97,7 @@ def make_source(cfg: EnvConfig, detector: Any = None) -> BoxSource:
     if cfg.source == "tracker":
         aspect = 4.0 / 3.0
         return TrackerSource(cfg.camera_sysid, cfg.camera_compid, cfg.tracker_hz, cfg.max_box_age_steps, aspect)
+    from agent.vision.ego_motion import EgoMotionConfig
     from agent.vision.roi_zoom import zoom_from_factor
 
     if detector is None:
@@ -103,7 +106,9 @@ def make_source(cfg: EnvConfig, detector: Any = None) -> BoxSource:
         detector = CnnDetector(cfg.detector_weights)
     return VisionSource(detector, camera_sysid=cfg.camera_sysid, camera_compid=cfg.camera_compid,
                         jpg_quality=cfg.jpg_quality, max_age_steps=cfg.max_box_age_steps,
-                        zoom=zoom_from_factor(cfg.roi_zoom))
+                        zoom=zoom_from_factor(cfg.roi_zoom),
+                        ego_motion=EgoMotionConfig(cfg.camera_hfov_deg, cfg.camera_mount_pitch_deg)
+                        if cfg.ego_motion else None)
 
 
 class ChaseEnv(gym.Env):

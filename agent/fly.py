@@ -53,6 +53,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--roi-zoom", type=float, default=0.0, metavar="FACTOR",
                         help="vision: zoom of a second detector pass around a small tracked box, e.g. 2 "
                              "(default 0: none)")
+    parser.add_argument("--no-ego-motion", action="store_true",
+                        help="vision: do not turn the box filter's track by the camera's own rotation")
+    parser.add_argument("--camera-hfov", type=float, default=90.0,
+                        help="vision: the camera's horizontal field of view in degrees (ego-motion warp)")
+    parser.add_argument("--camera-mount-pitch", type=float, default=0.0,
+                        help="vision: degrees the camera is tilted up from the body's x axis (ego-motion warp)")
     parser.add_argument("--camera-sysid", type=int, default=None, help="camera's system id (default: the chaser's)")
     parser.add_argument("--camera-compid", type=int, default=wc.CAMERA_COMPID)
     parser.add_argument("--action-scale", choices=("default", "paper", "policy"), default="policy",
@@ -140,16 +146,18 @@ def run(args: argparse.Namespace) -> int:
             source: Any = TrackerSource(camera_sysid or 1, args.camera_compid, 1.0 / args.control_period)
         else:
             from agent.vision.cnn_detector import CnnDetector
+            from agent.vision.ego_motion import EgoMotionConfig
             from agent.vision.roi_zoom import zoom_from_factor
 
             try:
                 zoom = zoom_from_factor(args.roi_zoom)
+                ego = None if args.no_ego_motion else EgoMotionConfig(args.camera_hfov, args.camera_mount_pitch)
                 detector = CnnDetector(args.detector)
             except (FileNotFoundError, ValueError) as exc:
                 log.error("refusing to fly with --source vision: %s", exc)
                 return EXIT_REFUSED
             source = VisionSource(detector, camera_sysid=camera_sysid or 1, camera_compid=args.camera_compid,
-                                  zoom=zoom)
+                                  zoom=zoom, ego_motion=ego)
         try:
             if camera_sysid is None and args.sysid is not None:
                 _retarget_camera(source, args.sysid)
@@ -163,6 +171,8 @@ def run(args: argparse.Namespace) -> int:
 def _retarget_camera(source: Any, sysid: int) -> None:
     reader = getattr(source, "reader", None) or getattr(source, "receiver", None)
     reader.camera_sysid = sysid
+    if hasattr(source, "camera_sysid"):  # the vision source also reads this vehicle's ATTITUDE
+        source.camera_sysid = sysid
 
 
 def chase(vehicle: MavlinkVehicle, source: Any, policy: Any, scale: ActionScale, args: argparse.Namespace) -> int:

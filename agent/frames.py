@@ -43,12 +43,14 @@ class Frame:
 
     capture_time_s: the camera's time_boot_ms / 1000 from CAMERA_IMAGE_CAPTURED (None until known).
     index: CAMERA_IMAGE_CAPTURED.image_index (or the receiver's own count when unknown).
+    attitude_q: CAMERA_IMAGE_CAPTURED.q, the camera's attitude at capture (None when not sent).
     """
 
     image: np.ndarray
     index: int
     capture_time_s: float | None = None
     received_wall_s: float = 0.0
+    attitude_q: tuple[float, float, float, float] | None = None  # CAMERA_IMAGE_CAPTURED.q (w, x, y, z)
 
     @property
     def height(self) -> int:
@@ -249,6 +251,10 @@ class FrameReceiver:
 def _attach(frame: Frame, captured: Any) -> None:
     frame.capture_time_s = float(captured.time_boot_ms) / 1000.0
     frame.index = int(captured.image_index)
+    q = tuple(float(v) for v in getattr(captured, "q", ()) or ())
+    # a camera that does not know its attitude sends NaN or zeros; keep only a real quaternion
+    if len(q) == 4 and all(math.isfinite(v) for v in q) and 0.5 < math.sqrt(sum(v * v for v in q)) < 1.5:
+        frame.attitude_q = q  # type: ignore[assignment]
 
 
 class OpenCVFrameSource:

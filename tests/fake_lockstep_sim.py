@@ -115,7 +115,8 @@ class FakeLockstepSim:
         data = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, 90])[1].tobytes()
         packets = -(-len(data) // 253)
         mav = self.conn.mav
-        self._send_as(1, 100, mav.camera_image_captured_send, self.t_ms, 0, 1, 0, 0, 0, 0, [1, 0, 0, 0],
+        self._send_as(1, 100, mav.camera_image_captured_send, self.t_ms, 0, 1, 0, 0, 0, 0,
+                      [math.cos(self.yaw / 2), 0, 0, math.sin(self.yaw / 2)],  # level, yawed: the camera's attitude
                       self.image_index, 1, b"")
         self._send_as(1, 100, mav.data_transmission_handshake_send, 0, len(data), w, h, packets, 253, 90)
         for seq in range(packets):

@@ -84,19 +84,21 @@ class DarkBlobDetector:
         return [Detection((float(x), float(y), float(x + w), float(y + h)), 0.9)] if w and h else []
 
 
-def _vision_boxes(roi_zoom: float) -> tuple[list, int]:
+def _vision_boxes(roi_zoom: float, *, ego_motion: bool = True, yaw_action: float = 0.0) -> tuple[list, int]:
     port = _free_port()
-    env = ChaseEnv(EnvConfig(url=f"udpin:127.0.0.1:{port}", source="vision", roi_zoom=roi_zoom),
-                   detector=DarkBlobDetector())
+    env = ChaseEnv(EnvConfig(url=f"udpin:127.0.0.1:{port}", source="vision", roi_zoom=roi_zoom,
+                             ego_motion=ego_motion), detector=DarkBlobDetector())
     sim = FakeLockstepSim(port).start()
     try:
         obs, info = env.reset(options={"sim_seed": 5})
         boxes = []
         for _ in range(10):
-            obs, r, term, trunc, info = env.step(np.zeros(4, np.float32))
+            obs, r, term, trunc, info = env.step(np.array([0, 0, 0, yaw_action], np.float32))
             boxes.append(info["box"])
         stats = env.source.receiver.stats
         assert stats.completed >= 10 and stats.lost == 0 and env.source.frames_processed >= 10
+        if yaw_action:
+            return boxes, env.source.warps_applied
         return boxes, env.source.zoomed_passes
     finally:
         env.close()
@@ -108,6 +110,17 @@ def test_vision_source_reassembles_frames_and_detects() -> None:
     assert all(b is not None for b in boxes[2:]) and zoomed == 0
     x0, y0, x1, y1 = boxes[-1]
     assert 0 <= x0 < x1 <= 1 and 0 <= y0 < y1 <= 1
+
+
+def test_vision_source_turns_the_track_by_the_cameras_attitude() -> None:
+    # the peer's CAMERA_IMAGE_CAPTURED carries its yaw: each processed frame warps the filter's track,
+    # and the box still follows the intruder across the turning image
+    boxes, warps = _vision_boxes(0.0, yaw_action=0.3)
+    assert warps >= 8 and all(b is not None for b in boxes[2:])
+    _, off = _vision_boxes(0.0, ego_motion=False, yaw_action=0.3)
+    assert off == 0
+    centres = [(b[0] + b[2]) / 2 for b in boxes[2:]]
+    assert centres[-1] < centres[0] - 0.02  # yawing right moves the intruder left in the image
 
 
 def test_vision_source_zoomed_pass_agrees_with_the_full_frame() -> None:

@@ -13,12 +13,15 @@ State [cx, cy, w, h, vcx, vcy, vw, vh] in pixels and pixels per frame. It
 - does not lock onto a false alarm: a track that has not yet been confirmed by a second matched
   detection (``confirm_hits``) is replaced at once by a detection outside its gate (measured in the
   vision chase: a first-frame false alarm on the grass held the box for 5 frames while the true
-  detections were gated out).
+  detections were gated out),
+- can be told the camera's own rotation (``apply_warp`` before ``update``), so its velocity models
+  the intruder's motion, not the chaser's yaw.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -125,6 +128,17 @@ class BoxFilter:
         self.score = det.score
 
     # -- public --------------------------------------------------------------------------------
+    def apply_warp(self, warp: Callable[[float, float], tuple[float, float] | None]) -> None:
+        """Move the track's centre by the camera's own motion since the last frame
+        (``agent.vision.ego_motion.PixelWarp``); a centre carried behind the camera drops the track."""
+        if self.x is None:
+            return
+        moved = warp(float(self.x[0]), float(self.x[1]))
+        if moved is None or not all(math.isfinite(v) for v in moved):
+            self.reset()
+            return
+        self.x[0], self.x[1] = moved
+
     def predicted_box(self, dt: float = 1.0) -> Box | None:
         """Where the track expects the box ``dt`` frames on (the state is left as it is)."""
         if self.x is None:
