@@ -101,3 +101,48 @@ def test_several_datasets_train_together(tmp_path) -> None:
         assert min(per_folder) > 0 and s[f"{split}_images"] == sum(per_folder)
     side = json.loads((tmp_path / "run" / "detector.json").read_text())
     assert side["trained_on"].split(",") == [str(a), str(b)]
+
+
+def _wrong(det: CnnDetector, sample) -> bool:
+    """Independently of ``agent.vision.mine``: a true box with no detection at IoU >= 0.5, or a detection on none."""
+    from agent.vision.boxes import iou
+
+    dets = [d.box_px for d in det.detect(sample.load_rgb())]
+    truth = [tuple(b) for b in sample.boxes_px]
+    missed = any(all(iou(t, d) < 0.5 for d in dets) for t in truth)
+    false = any(all(iou(t, d) < 0.5 for t in truth) for d in dets)
+    return missed or false
+
+
+def test_mine_copies_the_frames_the_detector_gets_wrong(data, tmp_path) -> None:
+    from agent.vision.evaluate import load_samples
+    from agent.vision.mine import MineConfig, mine
+    from agent.vision.yolo_data import load_split
+
+    det = CnnDetector()
+    samples = [s for s in load_samples(data, "train") if not s.ambiguous]
+    wrong = [s for s in samples if _wrong(det, s)]
+    assert 0 < len(wrong) < len(samples)  # the shipped weights on GL-free frames: some right, some wrong
+    counts = mine(det, samples, tmp_path / "mined", config=MineConfig(repeat=2))
+    assert counts["mined"] == len(wrong) and counts["frames"] == len(samples)
+    mined = load_split(tmp_path / "mined", "train")
+    assert len(mined) == 2 * len(wrong)
+    by_source = {str(s.image_path): s for s in wrong}
+    for m in mined:
+        src = by_source[m.meta["source"]]
+        assert np.array_equal(m.boxes_px, src.boxes_px) and m.meta["mined_as"] in ("miss", "false")
+    with pytest.raises(ValueError, match="kind"):
+        MineConfig(kind="everything")
+
+
+@pytest.mark.slow
+def test_train_takes_a_mined_set_without_a_val_split(data, tmp_path) -> None:
+    from agent.vision.mine import mine
+    from agent.vision.evaluate import load_samples
+
+    mine(CnnDetector(), load_samples(data, "train"), tmp_path / "mined")
+    cfg = TrainConfig(data=(data, tmp_path / "mined"), out=tmp_path / "run", epochs=1, batch=8, seed=3,
+                      crop=(96, 64), full_frame_p=0.2)
+    assert train(cfg)["best_epoch"] == 1
+    with pytest.raises(FileNotFoundError, match="val"):
+        train(TrainConfig(data=(tmp_path / "mined",), out=tmp_path / "run2", epochs=1, crop=(96, 64)))

@@ -11,7 +11,7 @@ log = logging.getLogger(__name__)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    sub = parser.add_subparsers(dest="detector_command", metavar="{train,eval}")
+    sub = parser.add_subparsers(dest="detector_command", metavar="{train,eval,mine}")
     sub.required = True
     t = sub.add_parser("train", help="train the detector on a YOLO-layout dataset and export ONNX")
     t.add_argument("--data", type=Path, required=True, action="append",
@@ -43,11 +43,49 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     e.add_argument("--fps-seconds", type=float, default=3.0, help="time spent measuring frames/s (0: skip)")
     e.add_argument("--json", type=Path, default=None, help="write the figures here")
 
+    m = sub.add_parser("mine", help="copy the frames a detector gets wrong into a dataset of their own "
+                       "(hard examples for another --data of train; mine training sets only)")
+    m.add_argument("--data", type=Path, required=True, action="append", help="dataset folder; repeatable")
+    m.add_argument("--split", default="train", help="which split of --data to mine (default: train)")
+    m.add_argument("--out", type=Path, required=True, help="the mined dataset (images/train, labels/train)")
+    m.add_argument("--weights", type=Path, default=None, help="detector.onnx (default: the shipped one)")
+    m.add_argument("--kind", choices=("miss", "false", "both"), default="both",
+                   help="missed intruders, false alarms, or both (default)")
+    m.add_argument("--repeat", type=int, default=3, help="copies of each mined frame (its weight in training)")
+    m.add_argument("--iou", type=float, default=0.5, help="IoU a detection needs to count as found")
+    m.add_argument("--max-images", type=int, default=None, help="mine at most this many frames per dataset")
+
 
 def run(args: argparse.Namespace) -> int:
     if args.detector_command == "train":
         return _train(args)
+    if args.detector_command == "mine":
+        return _mine(args)
     return _eval(args)
+
+
+def _mine(args: argparse.Namespace) -> int:
+    import torch
+
+    from agent.vision.cnn_detector import CnnDetector
+    from agent.vision.evaluate import load_samples
+    from agent.vision.mine import MineConfig, mine
+
+    torch.set_num_threads(1)
+    try:
+        config = MineConfig(kind=args.kind, repeat=args.repeat, iou=args.iou)
+    except ValueError as exc:
+        raise SystemExit(f"chase detector mine: {exc}") from exc
+    if (args.out / "images").exists() and any((args.out / "images").iterdir()):
+        raise SystemExit(f"chase detector mine: {args.out} already holds images; choose an empty --out")
+    det = CnnDetector(args.weights)
+    totals: dict[str, int] = {}
+    for root in args.data:
+        samples = load_samples(root, args.split)[: args.max_images]
+        for key, value in mine(det, samples, args.out, config=config).items():
+            totals[key] = totals.get(key, 0) + value
+    print(json.dumps(totals, indent=2))
+    return 0
 
 
 def _train(args: argparse.Namespace) -> int:

@@ -182,7 +182,11 @@ def train(cfg: TrainConfig) -> dict:
     # nor clean negatives: left out of training and scoring
     roots = data_roots(cfg.data)
     train_s = [s for root in roots for s in load_split(root, "train") if not s.ambiguous]
-    val_s = [s for root in roots for s in load_split(root, "val") if not s.ambiguous]
+    # a root without a val split (e.g. ``chase detector mine`` output) only adds training images
+    val_s = [s for root in roots if (root / "images" / "val").is_dir()
+             for s in load_split(root, "val") if not s.ambiguous]
+    if not val_s:
+        raise FileNotFoundError(f"none of {[str(r) for r in roots]} has an images/val split to validate on")
     # a fixed shuffle, so the per-epoch subset spans every validation scene
     val_s = [val_s[k] for k in np.random.default_rng(12345).permutation(len(val_s))]
     if cfg.max_train_images:

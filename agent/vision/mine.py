@@ -1,0 +1,103 @@
+"""``chase detector mine``: the frames a detector gets wrong, as a dataset of their own.
+
+Hard-example mining: run a detector over a YOLO-layout dataset (``chase dataset`` output) and copy
+the images where it misses the intruder (no box at IoU >= 0.5) or fires where there is none into
+``out`` with their labels and metadata, ``repeat`` times each (hard links when the file system
+allows). Passed as one more ``--data`` to ``chase detector train``, the copies weigh those frames
+``repeat`` times as much as the rest. Mine training sets only: frames mined from a held-out set
+are not held out any more.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from agent.vision.metrics import match
+from agent.vision.types import Detector
+from agent.vision.yolo_data import Sample
+
+log = logging.getLogger(__name__)
+
+KINDS = ("miss", "false", "both")
+
+
+@dataclass(frozen=True)
+class MineConfig:
+    kind: str = "both"  # "miss": missed intruders; "false": false alarms; "both"
+    repeat: int = 3  # copies of each mined image
+    iou: float = 0.5
+
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS:
+            raise ValueError(f"kind must be one of {KINDS}, got {self.kind!r}")
+        if not 1 <= self.repeat <= 100:
+            raise ValueError(f"repeat must be in 1..100, got {self.repeat}")
+        if not 0.0 < self.iou <= 1.0:
+            raise ValueError(f"iou must be in (0, 1], got {self.iou}")
+
+
+def wrong_on(detector: Detector, sample: Sample, iou: float) -> tuple[bool, bool]:
+    """(missed the intruder, raised a false alarm) for one labelled frame."""
+    dets = detector.detect(sample.load_rgb())
+    boxes = np.array([d.box_px for d in dets]).reshape(-1, 4)
+    scores = np.array([d.score for d in dets])
+    counts = match(boxes, scores, sample.boxes_px, iou, sample.distances_m)
+    return counts.fn > 0, counts.fp > 0
+
+
+def mine(detector: Detector, samples: list[Sample], out: Path, split: str = "train",
+         config: MineConfig | None = None) -> dict:
+    """Copy the frames ``detector`` gets wrong into ``out`` (YOLO layout, ``split``); returns counts."""
+    config = config or MineConfig()
+    out = Path(out)
+    images, labels = out / "images" / split, out / "labels" / split
+    images.mkdir(parents=True, exist_ok=True)
+    labels.mkdir(parents=True, exist_ok=True)
+    counts = {"frames": 0, "misses": 0, "false_alarms": 0, "mined": 0}
+    meta_lines = []
+    for s in tqdm(samples, desc="mine", mininterval=5):
+        if s.ambiguous:
+            continue
+        counts["frames"] += 1
+        missed, false = wrong_on(detector, s, config.iou)
+        counts["misses"] += missed
+        counts["false_alarms"] += false
+        if not ((missed and config.kind != "false") or (false and config.kind != "miss")):
+            continue
+        counts["mined"] += 1
+        stem = f"{s.image_path.parent.parent.parent.name}_{s.image_path.stem}"
+        label = s.image_path.parent.parent.parent / "labels" / s.image_path.parent.name / (s.image_path.stem + ".txt")
+        for k in range(config.repeat):
+            name = f"{stem}_r{k}"
+            _link_or_copy(s.image_path, images / (name + s.image_path.suffix))
+            if label.exists():
+                shutil.copyfile(label, labels / (name + ".txt"))
+            else:
+                (labels / (name + ".txt")).write_text("")
+            rec = {k2: v for k2, v in s.meta.items() if isinstance(v, (int, float, str)) or v is None}
+            rec.update(stem=name, width=s.width, height=s.height, split=split,
+                       mined_as="miss" if missed else "false", source=str(s.image_path))
+            meta_lines.append(json.dumps(rec))
+    with (out / f"{split}.jsonl").open("a") as f:
+        f.writelines(line + "\n" for line in meta_lines)
+    (out / "data.yaml").write_text(f"path: {out.resolve()}\ntrain: images/train\nval: images/val\nnc: 1\nnames: [intruder]\n")
+    log.info("mined %d of %d frames (%d misses, %d with a false alarm) x%d -> %s", counts["mined"],
+             counts["frames"], counts["misses"], counts["false_alarms"], config.repeat, out)
+    return counts
+
+
+def _link_or_copy(src: Path, dst: Path) -> None:
+    if dst.exists():
+        dst.unlink()
+    try:
+        os.link(src, dst)
+    except OSError:
+        shutil.copyfile(src, dst)
