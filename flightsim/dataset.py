@@ -62,6 +62,7 @@ class DatasetConfig:
     jpeg_quality: int = 90
     empty_fraction: float = 0.1
     level_fraction: float = 0.0  # share of in-view images with the intruder near the chaser's height
+    agl_m: tuple[float, float] = (1.5, 60.0)  # the chaser's height above the ground, log-uniform
     augment_probability: float = 0.5
     workers: int = 1
     n_trees: int = 1500
@@ -77,6 +78,9 @@ class DatasetConfig:
             raise ValueError(f"--empty-fraction must be in [0, 1], got {self.empty_fraction}")
         if not 0.0 <= self.level_fraction <= 1.0:
             raise ValueError(f"--level-fraction must be in [0, 1], got {self.level_fraction}")
+        lo, hi = self.agl_m
+        if not (math.isfinite(lo) and math.isfinite(hi) and 0.5 <= lo < hi <= 500.0):
+            raise ValueError(f"--agl must be LOW-HIGH metres with 0.5 <= LOW < HIGH <= 500, got {lo}-{hi}")
         if self.image_format not in ("jpg", "png"):
             raise ValueError(f"--format must be jpg or png, got {self.image_format}")
         if self.images_per_scene < 1 or self.workers < 1:
@@ -170,7 +174,7 @@ def render_example(renderer, aug, cfg: DatasetConfig, index: int) -> tuple[np.nd
     from flightsim.state import Pose
 
     rng = np.random.default_rng([cfg.seed, index])
-    views = ViewConfig(level_fraction=cfg.level_fraction)
+    views = ViewConfig(level_fraction=cfg.level_fraction, agl_m=tuple(cfg.agl_m))
     canvas = renderer.camera
     out = (cfg.width, cfg.height)
     empty = bool(rng.uniform() < cfg.empty_fraction)
@@ -364,6 +368,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--level-fraction", type=float, default=0.0,
                         help="share of in-view images with the intruder within 10 deg of the chaser's height "
                              "(seen against treeline and hills, as in a chase); 0: anywhere in the frame")
+    parser.add_argument("--agl", type=_agl_range, default=(1.5, 60.0), metavar="LOW-HIGH",
+                        help="the chaser's height above the ground in metres, log-uniform (default 1.5-60; "
+                             "a chase over the paper's mission flies at 6-17)")
     parser.add_argument("--augment", type=float, default=0.5, help="share of images rotated/scaled (0 = none)")
     parser.add_argument("--format", choices=("jpg", "png"), default="jpg")
     parser.add_argument("--jpeg-quality", type=int, default=90)
@@ -372,12 +379,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
+def _agl_range(text: str) -> tuple[float, float]:
+    lo, sep, hi = text.partition("-")
+    try:
+        if not sep:
+            raise ValueError
+        return float(lo), float(hi)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected LOW-HIGH in metres, e.g. 6-17, got {text!r}") from None
+
+
 def run(args: argparse.Namespace) -> int:
     cfg = DatasetConfig(
         out=args.out, images=args.images, seed=args.seed, width=args.width, height=args.height, hfov_deg=args.hfov,
         val_fraction=args.val_fraction, images_per_scene=args.images_per_scene, image_format=args.format,
         jpeg_quality=args.jpeg_quality, empty_fraction=args.empty_fraction, level_fraction=args.level_fraction,
-        augment_probability=args.augment, workers=args.workers,
+        agl_m=args.agl, augment_probability=args.augment, workers=args.workers,
     )
     summary = generate(cfg, progress=not args.no_progress)
     log.info("%d images (%d train, %d val, %d without intruder) in %d scenes: %.1f s, %.1f images/s -> %s",

@@ -155,6 +155,18 @@ def test_level_views_put_the_intruder_near_the_chasers_height(dataset: Path, tmp
     assert max(uniform) > 15.0
 
 
+def test_agl_range_puts_the_chaser_at_that_height_above_the_ground(tmp_path: Path) -> None:
+    # --agl 6-17: the chaser at the treetops, where a chase over the paper's mission flies
+    from flightsim.render.scene import SceneConfig, scene_terrain
+
+    out = tmp_path / "agl"
+    generate(_cfg(out, agl_m=(6.0, 17.0), empty_fraction=0.0, augment_probability=0.0), progress=False)
+    rows = _rows(out)
+    agl = [scene_terrain(SceneConfig(seed=int(r["scene_seed"]))).height_down(float(r["chaser_n"]), float(r["chaser_e"]))
+           - float(r["chaser_d"]) for r in rows]
+    assert len(agl) >= 10 and 6.0 - 1e-6 <= min(agl) and max(agl) <= 17.0 + 1e-6, (min(agl), max(agl))
+
+
 def test_ray_elevation_of_the_image_centre_is_the_camera_pitch() -> None:
     from flightsim.render.camera import CameraConfig
     from flightsim.render.views import ray_elevation
@@ -169,7 +181,8 @@ def test_ray_elevation_of_the_image_centre_is_the_camera_pitch() -> None:
 
 
 @pytest.mark.parametrize("kw", [dict(images=0), dict(width=0), dict(height=8), dict(val_fraction=1.0),
-                                dict(image_format="bmp"), dict(workers=0), dict(level_fraction=1.5)])
+                                dict(image_format="bmp"), dict(workers=0), dict(level_fraction=1.5),
+                                dict(agl_m=(10.0, 5.0)), dict(agl_m=(0.0, 5.0))])
 def test_bad_settings_are_rejected(kw: dict) -> None:
     with pytest.raises(ValueError):
         DatasetConfig(**{**dict(out="x", images=10), **kw})

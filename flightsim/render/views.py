@@ -33,6 +33,9 @@ class ViewConfig:
     level_fraction: float = 0.0
     level_max_deg: float = 10.0
     level_tries: int = 24
+    # The chaser's height above the ground, log-uniform in (low, high). A chase over the paper's
+    # mission flies at 6-17 m (5-95 %), at the treetops: ``chase dataset --agl 6-17`` draws only those.
+    agl_m: tuple[float, float] = (1.5, 60.0)
 
 
 def sample_distance(rng: np.random.Generator, cfg: ViewConfig) -> float:
@@ -47,7 +50,7 @@ def sample_chaser(rng: np.random.Generator, scene: Scene, cfg: ViewConfig) -> Po
     radius = 80.0 if rng.uniform() < 0.5 else cfg.home_radius_m
     r, a = radius * math.sqrt(rng.uniform()), rng.uniform(0, 2 * math.pi)
     n, e = r * math.cos(a), r * math.sin(a)
-    agl = math.exp(rng.uniform(math.log(1.5), math.log(60.0)))
+    agl = math.exp(rng.uniform(math.log(cfg.agl_m[0]), math.log(cfg.agl_m[1])))
     down = float(scene.terrain_height(n, e)) - agl
     roll, pitch = np.clip(rng.normal(0.0, math.radians(8.0), 2), -math.radians(25), math.radians(25))
     return Pose((n, e, down), (float(roll), float(pitch), float(rng.uniform(-math.pi, math.pi))))
