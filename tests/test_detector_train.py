@@ -123,7 +123,7 @@ def test_mine_copies_the_frames_the_detector_gets_wrong(data, tmp_path) -> None:
     samples = [s for s in load_samples(data, "train") if not s.ambiguous]
     wrong = [s for s in samples if _wrong(det, s)]
     assert 0 < len(wrong) < len(samples)  # the shipped weights on GL-free frames: some right, some wrong
-    counts = mine(det, samples, tmp_path / "mined", config=MineConfig(repeat=2))
+    counts = mine(det, samples, tmp_path / "mined", config=MineConfig(repeat=2, max_miss_distance_m=1e6))
     assert counts["mined"] == len(wrong) and counts["frames"] == len(samples)
     mined = load_split(tmp_path / "mined", "train")
     assert len(mined) == 2 * len(wrong)
@@ -146,3 +146,14 @@ def test_train_takes_a_mined_set_without_a_val_split(data, tmp_path) -> None:
     assert train(cfg)["best_epoch"] == 1
     with pytest.raises(FileNotFoundError, match="val"):
         train(TrainConfig(data=(tmp_path / "mined",), out=tmp_path / "run2", epochs=1, crop=(96, 64)))
+
+
+def test_mine_leaves_out_misses_beyond_the_distance_limit(data, tmp_path) -> None:
+    from agent.vision.evaluate import load_samples
+    from agent.vision.mine import MineConfig, mine
+
+    det = CnnDetector()
+    samples = [s for s in load_samples(data, "train") if not s.ambiguous]
+    near = mine(det, samples, tmp_path / "all", config=MineConfig(repeat=1, kind="miss", max_miss_distance_m=1e6))
+    none = mine(det, samples, tmp_path / "none", config=MineConfig(repeat=1, kind="miss", max_miss_distance_m=1e-3))
+    assert near["mined"] > 0 and none["mined"] == 0

@@ -53,6 +53,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                    help="missed intruders, false alarms, or both (default)")
     m.add_argument("--repeat", type=int, default=3, help="copies of each mined frame (its weight in training)")
     m.add_argument("--iou", type=float, default=0.5, help="IoU a detection needs to count as found")
+    m.add_argument("--max-miss-distance", type=float, default=15.0,
+                   help="misses of intruders farther than this (m) are not mined; false alarms always are")
     m.add_argument("--max-images", type=int, default=None, help="mine at most this many frames per dataset")
 
 
@@ -73,7 +75,8 @@ def _mine(args: argparse.Namespace) -> int:
 
     torch.set_num_threads(1)
     try:
-        config = MineConfig(kind=args.kind, repeat=args.repeat, iou=args.iou)
+        config = MineConfig(kind=args.kind, repeat=args.repeat, iou=args.iou,
+                            max_miss_distance_m=args.max_miss_distance)
     except ValueError as exc:
         raise SystemExit(f"chase detector mine: {exc}") from exc
     if (args.out / "images").exists() and any((args.out / "images").iterdir()):

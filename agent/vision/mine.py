@@ -1,9 +1,9 @@
 """``chase detector mine``: the frames a detector gets wrong, as a dataset of their own.
 
 Hard-example mining: run a detector over a YOLO-layout dataset (``chase dataset`` output) and copy
-the images where it misses the intruder (no box at IoU >= 0.5) or fires where there is none into
-``out`` with their labels and metadata, ``repeat`` times each (hard links when the file system
-allows). Passed as one more ``--data`` to ``chase detector train``, the copies weigh those frames
+the images where it misses the intruder (no box at IoU >= 0.5; up to 15 m away by default) or
+fires where there is none into ``out`` with their labels and metadata, ``repeat`` times each (hard
+links when the file system allows). Passed as one more ``--data`` to ``chase detector train``, the copies weigh those frames
 ``repeat`` times as much as the rest. Mine training sets only: frames mined from a held-out set
 are not held out any more.
 """
@@ -34,6 +34,8 @@ class MineConfig:
     kind: str = "both"  # "miss": missed intruders; "false": false alarms; "both"
     repeat: int = 3  # copies of each mined image
     iou: float = 0.5
+    # misses farther than this are not mined (a 2 px intruder at 35 m is not a lesson); false alarms always
+    max_miss_distance_m: float = 15.0
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -42,6 +44,8 @@ class MineConfig:
             raise ValueError(f"repeat must be in 1..100, got {self.repeat}")
         if not 0.0 < self.iou <= 1.0:
             raise ValueError(f"iou must be in (0, 1], got {self.iou}")
+        if not self.max_miss_distance_m > 0:
+            raise ValueError(f"max_miss_distance_m must be positive, got {self.max_miss_distance_m}")
 
 
 def wrong_on(detector: Detector, sample: Sample, iou: float) -> tuple[bool, bool]:
@@ -68,6 +72,9 @@ def mine(detector: Detector, samples: list[Sample], out: Path, split: str = "tra
             continue
         counts["frames"] += 1
         missed, false = wrong_on(detector, s, config.iou)
+        distances = s.distances_m[np.isfinite(s.distances_m)]
+        if missed and distances.size and distances.min() > config.max_miss_distance_m:
+            missed = False  # too far to learn from
         counts["misses"] += missed
         counts["false_alarms"] += false
         if not ((missed and config.kind != "false") or (false and config.kind != "miss")):
