@@ -26,6 +26,7 @@ from typing import Any, Protocol
 from agent.frames import CAMERA_COMPID, Frame, FrameReceiver
 from agent.observation import Box, normalise_box
 from agent.tracker import TrackerReader
+from agent.vision.ego_motion import EgoMotionConfig  # numpy only: tracker mode stays free of torch/cv2 DNN
 
 log = logging.getLogger(__name__)
 
@@ -108,14 +109,12 @@ class VisionSource:
 
     def __init__(self, detector: Any, *, camera_sysid: int = 1, camera_compid: int = CAMERA_COMPID,
                  jpg_quality: int = 75, max_age_steps: int = 1, box_filter: Any = None,
-                 zoom: Any = None, ego_motion: Any = "default") -> None:
+                 zoom: Any = None, ego_motion: EgoMotionConfig | None = EgoMotionConfig()) -> None:
         from agent.vision.box_filter import BoxFilter  # vision pieces only when frames are used
-        from agent.vision.ego_motion import EgoMotionConfig
 
         self.detector = detector
         self.zoom = zoom  # an agent.vision.roi_zoom.ZoomConfig, or None: the full-frame pass only
-        # an agent.vision.ego_motion.EgoMotionConfig, or None: the filter sees raw pixel motion
-        self.ego_motion = EgoMotionConfig() if ego_motion == "default" else ego_motion
+        self.ego_motion = ego_motion  # None: the filter sees raw pixel motion
         self.camera_sysid = camera_sysid
         self._attitude: tuple[float, float, float] | None = None  # latest ATTITUDE (roll, pitch, yaw)
         self._last_rotation: Any = None  # world-from-body at the last processed frame

@@ -26,6 +26,7 @@ class FakeLockstepSim:
         self.conn = connect(f"udpout:127.0.0.1:{agent_port}", source_system=1, source_component=1)
         self.tau, self.dt_ms = tau_s, dt_ms
         self.frames_on = False  # a DATA_TRANSMISSION_HANDSHAKE request turns JPEG frames on
+        self.camera_sends_attitude = True  # CAMERA_IMAGE_CAPTURED.q; False: NaN, as a camera without an IMU
         self.image_index = 0
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
@@ -116,7 +117,8 @@ class FakeLockstepSim:
         packets = -(-len(data) // 253)
         mav = self.conn.mav
         self._send_as(1, 100, mav.camera_image_captured_send, self.t_ms, 0, 1, 0, 0, 0, 0,
-                      [math.cos(self.yaw / 2), 0, 0, math.sin(self.yaw / 2)],  # level, yawed: the camera's attitude
+                      [math.cos(self.yaw / 2), 0, 0, math.sin(self.yaw / 2)] if self.camera_sends_attitude
+                      else [math.nan] * 4,  # level, yawed: the camera's attitude, or "unknown"
                       self.image_index, 1, b"")
         self._send_as(1, 100, mav.data_transmission_handshake_send, 0, len(data), w, h, packets, 253, 90)
         for seq in range(packets):

@@ -84,11 +84,14 @@ class DarkBlobDetector:
         return [Detection((float(x), float(y), float(x + w), float(y + h)), 0.9)] if w and h else []
 
 
-def _vision_boxes(roi_zoom: float, *, ego_motion: bool = True, yaw_action: float = 0.0) -> tuple[list, int]:
+def _vision_boxes(roi_zoom: float, *, ego_motion: bool = True, yaw_action: float = 0.0,
+                  camera_attitude: bool = True) -> tuple[list, int]:
     port = _free_port()
     env = ChaseEnv(EnvConfig(url=f"udpin:127.0.0.1:{port}", source="vision", roi_zoom=roi_zoom,
                              ego_motion=ego_motion), detector=DarkBlobDetector())
-    sim = FakeLockstepSim(port).start()
+    sim = FakeLockstepSim(port)
+    sim.camera_sends_attitude = camera_attitude
+    sim.start()
     try:
         obs, info = env.reset(options={"sim_seed": 5})
         boxes = []
@@ -121,6 +124,9 @@ def test_vision_source_turns_the_track_by_the_cameras_attitude() -> None:
     assert off == 0
     centres = [(b[0] + b[2]) / 2 for b in boxes[2:]]
     assert centres[-1] < centres[0] - 0.02  # yawing right moves the intruder left in the image
+    # a camera that sends no attitude (q NaN): the autopilot's ATTITUDE stands in
+    boxes, warps = _vision_boxes(0.0, yaw_action=0.3, camera_attitude=False)
+    assert warps >= 8 and all(b is not None for b in boxes[2:])
 
 
 def test_vision_source_zoomed_pass_agrees_with_the_full_frame() -> None:
