@@ -14,6 +14,7 @@ import json
 import logging
 import os
 import shutil
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -80,8 +81,10 @@ def mine(detector: Detector, samples: list[Sample], out: Path, split: str = "tra
         if not ((missed and config.kind != "false") or (false and config.kind != "miss")):
             continue
         counts["mined"] += 1
-        stem = f"{s.image_path.parent.parent.parent.name}_{s.image_path.stem}"
-        label = s.image_path.parent.parent.parent / "labels" / s.image_path.parent.name / (s.image_path.stem + ".txt")
+        root = s.image_path.parent.parent.parent  # <root>/images/<split>/<stem>.<ext>
+        # the root's name and a short hash of its path: two datasets both called "data" stay apart
+        stem = f"{root.name}-{zlib.crc32(str(root.resolve()).encode()):08x}_{s.image_path.stem}"
+        label = root / "labels" / s.image_path.parent.name / (s.image_path.stem + ".txt")
         for k in range(config.repeat):
             name = f"{stem}_r{k}"
             _link_or_copy(s.image_path, images / (name + s.image_path.suffix))
