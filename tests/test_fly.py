@@ -65,3 +65,17 @@ def test_flyable_vehicle_takes_off_and_chases(caplog) -> None:
     finally:
         fake.close()
     assert fake.armed and 22 in fake.commands
+
+
+def test_vision_source_refuses_without_frames_or_with_an_impossible_camera(caplog) -> None:
+    port = _free_port()
+    fake = FakeCopter(port).start()  # sends tracker reports, never an image
+    try:
+        assert _fly(port, "--source", "vision", "--camera-hfov", "70", "--camera-mount-pitch", "10") == 2
+        assert "refusing to fly" in _refusal(caplog) and "frame" in _refusal(caplog)
+        caplog.clear()
+        assert _fly(port, "--source", "vision", "--camera-hfov", "0") == 2
+        assert "camera hfov must be in 1..179 deg" in _refusal(caplog)
+    finally:
+        fake.close()
+    assert 22 not in fake.commands
