@@ -26,7 +26,8 @@ from typing import Any, Protocol
 from agent.frames import CAMERA_COMPID, Frame, FrameReceiver
 from agent.observation import Box, normalise_box
 from agent.tracker import TrackerReader
-from agent.vision.ego_motion import EgoMotionConfig  # numpy only: tracker mode stays free of torch/cv2 DNN
+# numpy only: tracker mode stays free of torch and the detector
+from agent.vision.ego_motion import EgoMotionConfig, PixelWarp, matrix_from_euler, matrix_from_quaternion
 
 log = logging.getLogger(__name__)
 
@@ -115,7 +116,6 @@ class VisionSource:
         self.detector = detector
         self.zoom = zoom  # an agent.vision.roi_zoom.ZoomConfig, or None: the full-frame pass only
         self.ego_motion = ego_motion  # None: the filter sees raw pixel motion
-        self.camera_sysid = camera_sysid
         self._attitude: tuple[float, float, float] | None = None  # latest ATTITUDE (roll, pitch, yaw)
         self._last_rotation: Any = None  # world-from-body at the last processed frame
         self.warps_applied = 0
@@ -136,8 +136,10 @@ class VisionSource:
         self.receiver.start(vehicle.mav)
 
     def _on_message(self, msg: Any) -> None:
+        # the autopilot of the vehicle that carries the camera (the camera's sysid, as retargeted)
+        sysid = self.receiver.camera_sysid
         if (msg.get_type() == "ATTITUDE" and msg.get_srcComponent() == AUTOPILOT_COMPID
-                and (self.camera_sysid is None or msg.get_srcSystem() == self.camera_sysid)):
+                and (sysid is None or msg.get_srcSystem() == sysid)):
             self._attitude = (float(msg.roll), float(msg.pitch), float(msg.yaw))
 
     def reset(self) -> None:
@@ -150,8 +152,6 @@ class VisionSource:
 
     def _compensate_ego_motion(self, frame: Frame) -> None:
         """Turn the filter's track by the camera's rotation since the last processed frame."""
-        from agent.vision.ego_motion import PixelWarp, matrix_from_euler, matrix_from_quaternion
-
         rotation = matrix_from_quaternion(frame.attitude_q) if frame.attitude_q is not None else None
         if rotation is None and self._attitude is not None and all(map(math.isfinite, self._attitude)):
             rotation = matrix_from_euler(*self._attitude)

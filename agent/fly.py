@@ -171,8 +171,6 @@ def run(args: argparse.Namespace) -> int:
 def _retarget_camera(source: Any, sysid: int) -> None:
     reader = getattr(source, "reader", None) or getattr(source, "receiver", None)
     reader.camera_sysid = sysid
-    if hasattr(source, "camera_sysid"):  # the vision source also reads this vehicle's ATTITUDE
-        source.camera_sysid = sysid
 
 
 def chase(vehicle: MavlinkVehicle, source: Any, policy: Any, scale: ActionScale, args: argparse.Namespace) -> int:

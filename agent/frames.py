@@ -30,6 +30,8 @@ from typing import Any, Iterator
 import cv2
 import numpy as np
 
+from agent.vision.ego_motion import matrix_from_quaternion
+
 log = logging.getLogger(__name__)
 
 DATA_STREAM_IMG_JPEG = 0  # MAVLINK_DATA_STREAM_IMG_JPEG
@@ -253,7 +255,7 @@ def _attach(frame: Frame, captured: Any) -> None:
     frame.index = int(captured.image_index)
     q = tuple(float(v) for v in getattr(captured, "q", ()) or ())
     # a camera that does not know its attitude sends NaN or zeros; keep only a real quaternion
-    if len(q) == 4 and all(math.isfinite(v) for v in q) and 0.5 < math.sqrt(sum(v * v for v in q)) < 1.5:
+    if matrix_from_quaternion(q) is not None:
         frame.attitude_q = q  # type: ignore[assignment]
 
 

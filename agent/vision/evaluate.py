@@ -12,7 +12,7 @@ import cv2
 import numpy as np
 from tqdm import tqdm
 
-from agent.vision.metrics import Report, frame_distance, match
+from agent.vision.metrics import Counts, Report, frame_distance, match
 from agent.vision.types import Detector
 from agent.vision.yolo_data import Sample, load_split
 
@@ -31,17 +31,21 @@ def load_samples(data: Path, split: str) -> list[Sample]:
     return load_split(data, split)
 
 
+def frame_counts(detector: Detector, sample: Sample, iou_threshold: float = 0.5) -> Counts:
+    """One labelled frame through the detector, matched against its boxes."""
+    dets = detector.detect(sample.load_rgb())
+    boxes = np.array([d.box_px for d in dets]).reshape(-1, 4)
+    scores = np.array([d.score for d in dets])
+    return match(boxes, scores, sample.boxes_px, iou_threshold, sample.distances_m)
+
+
 def evaluate(detector: Detector, samples: list[Sample], iou_threshold: float = 0.5) -> Report:
     rep = Report()
     for s in tqdm(samples, desc="eval", mininterval=5):
         if s.ambiguous:
             rep.ambiguous_frames += 1
             continue
-        dets = detector.detect(s.load_rgb())
-        boxes = np.array([d.box_px for d in dets]).reshape(-1, 4)
-        scores = np.array([d.score for d in dets])
-        rep.add_frame(match(boxes, scores, s.boxes_px, iou_threshold, s.distances_m),
-                      frame_distance(s.distances_m, len(s.boxes_px)))
+        rep.add_frame(frame_counts(detector, s, iou_threshold), frame_distance(s.distances_m, len(s.boxes_px)))
     return rep
 
 

@@ -3,8 +3,8 @@
 Hard-example mining: run a detector over a YOLO-layout dataset (``chase dataset`` output) and copy
 the images where it misses the intruder (no box at IoU >= 0.5; up to 15 m away by default) or
 fires where there is none into ``out`` with their labels and metadata, ``repeat`` times each (hard
-links when the file system allows). Passed as one more ``--data`` to ``chase detector train``, the copies weigh those frames
-``repeat`` times as much as the rest. Mine training sets only: frames mined from a held-out set
+links when the file system allows). Passed as one more ``--data`` to ``chase detector train``, the
+copies weigh those frames ``repeat`` times as much as the rest. Mine training sets only: frames mined from a held-out set
 are not held out any more.
 """
 
@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from agent.vision.metrics import match
+from agent.vision.evaluate import frame_counts
 from agent.vision.types import Detector
 from agent.vision.yolo_data import Sample
 
@@ -50,11 +50,8 @@ class MineConfig:
 
 
 def wrong_on(detector: Detector, sample: Sample, iou: float) -> tuple[bool, bool]:
-    """(missed the intruder, raised a false alarm) for one labelled frame."""
-    dets = detector.detect(sample.load_rgb())
-    boxes = np.array([d.box_px for d in dets]).reshape(-1, 4)
-    scores = np.array([d.score for d in dets])
-    counts = match(boxes, scores, sample.boxes_px, iou, sample.distances_m)
+    """(missed the intruder, raised a false alarm) for one labelled frame, as ``chase detector eval`` scores it."""
+    counts = frame_counts(detector, sample, iou)
     return counts.fn > 0, counts.fp > 0
 
 
@@ -85,17 +82,15 @@ def mine(detector: Detector, samples: list[Sample], out: Path, split: str = "tra
         # the root's name and a short hash of its path: two datasets both called "data" stay apart
         stem = f"{root.name}-{zlib.crc32(str(root.resolve()).encode()):08x}_{s.image_path.stem}"
         label = root / "labels" / s.image_path.parent.name / (s.image_path.stem + ".txt")
+        label_text = label.read_text() if label.exists() else ""
+        rec = {k: v for k, v in s.meta.items() if isinstance(v, (int, float, str)) or v is None}
+        rec.update(width=s.width, height=s.height, split=split, mined_as="miss" if missed else "false",
+                   source=str(s.image_path))
         for k in range(config.repeat):
             name = f"{stem}_r{k}"
             _link_or_copy(s.image_path, images / (name + s.image_path.suffix))
-            if label.exists():
-                shutil.copyfile(label, labels / (name + ".txt"))
-            else:
-                (labels / (name + ".txt")).write_text("")
-            rec = {k2: v for k2, v in s.meta.items() if isinstance(v, (int, float, str)) or v is None}
-            rec.update(stem=name, width=s.width, height=s.height, split=split,
-                       mined_as="miss" if missed else "false", source=str(s.image_path))
-            meta_lines.append(json.dumps(rec))
+            (labels / (name + ".txt")).write_text(label_text)
+            meta_lines.append(json.dumps({**rec, "stem": name}))
     with (out / f"{split}.jsonl").open("a") as f:
         f.writelines(line + "\n" for line in meta_lines)
     (out / "data.yaml").write_text(f"path: {out.resolve()}\ntrain: images/train\nval: images/val\nnc: 1\nnames: [intruder]\n")
