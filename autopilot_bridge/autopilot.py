@@ -462,6 +462,8 @@ class Autopilot:
         vn, ve, vu = g.vel_target
         an, ae, au = g.acc_target
         sub = g.submode
+        if sub is SubMode.ANGLE:  # ArduCopter has no local target in angle mode and sends none
+            return None
         if sub is SubMode.TAKEOFF:  # the climb's end point above where the trajectory is
             pos = (self.pos.pos_n, self.pos.pos_e, -g.takeoff.complete_alt)
             return PositionTarget(_TM_VEL | _TM_ACC | _TM_YAW, pos, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))

@@ -322,3 +322,27 @@ def test_velocity_targets_are_not_clipped_to_wpnav_speed() -> None:
     sim.send_vel((8.0, 0.0, 0.0), 8.0)
     assert sim.speed() == pytest.approx(8.0, abs=0.2)  # WPNAV_SPEED 5 m/s limits positions only
     assert math.degrees(abs(sim.s.euler[1])) < 30.0 + 1.0  # ANGLE_MAX
+
+
+def test_attitude_target_with_raw_thrust_descends_then_timeout_levels_and_holds_altitude() -> None:
+    from autopilot_bridge.modes.guided_angle import AngleTarget
+
+    sim = Sim()
+    sim.hover(20.0)
+    assert sim.ap.mode == ModeNumber.GUIDED and sim.ap.armed
+    level = (0.0, 0.0, float(sim.s.euler[2]))
+    for _ in range(8):  # 2 s of a low collective (GUID_OPTIONS bit 3): it sinks
+        sim.ap.guided.set_angle(AngleTarget(level, thrust=0.15, use_thrust=True))
+        sim.run(0.25)
+    assert sim.s.velocity_ned[2] > 1.0
+    # a body-rate target (attitude None) rolls, but never past ANGLE_MAX (30 deg)
+    for _ in range(12):
+        sim.ap.guided.set_angle(AngleTarget(None, (1.0, 0.0, 0.0), climb=0.0))
+        sim.run(0.25)
+    assert math.radians(25) < sim.s.euler[0] < math.radians(32)
+    # silence: after GUID_TIMEOUT it levels and holds its height with the climb-rate controller
+    sim.run(3.5)
+    z0 = sim.s.position_ned[2]
+    sim.run(3.0)
+    assert abs(sim.s.euler[0]) < math.radians(2) and abs(sim.s.euler[1]) < math.radians(2)
+    assert abs(sim.s.position_ned[2] - z0) < 0.5 and abs(sim.s.velocity_ned[2]) < 0.3

@@ -161,6 +161,7 @@ class _AP:
         self.guided = _Recorder()
         self._in = guided
         self.home, self.home_set = CMAC, True
+        self.params = {"GUID_OPTIONS": 0, "WPNAV_SPEED_UP": 250.0, "WPNAV_SPEED_DN": 150.0}
 
     def in_guided_mode(self) -> bool:
         return self._in
@@ -262,3 +263,50 @@ def test_udp_link_reads_from_any_peer() -> None:
     finally:
         link.close()
         peer.close()
+
+
+# --- SET_ATTITUDE_TARGET ------------------------------------------------------------------------
+def _att(mask, q=(1.0, 0.0, 0.0, 0.0), rates=(0.0, 0.0, 0.0), thrust=0.5):
+    return M.MAVLink_set_attitude_target_message(0, 1, 1, mask, list(q), *rates, thrust)
+
+
+@pytest.mark.parametrize("thrust, climb", [(0.5, 0.0), (1.0, 2.5), (0.75, 1.25), (0.0, -1.5), (0.25, -0.75),
+                                           (7.0, 2.5), (-3.0, -1.5), (float("nan"), 0.0)])
+def test_attitude_target_thrust_is_a_climb_rate(thrust, climb) -> None:
+    ap = _AP()
+    GuidedInput(ap, CMAC).handle_attitude(_att(0x07, thrust=thrust))
+    (name, target), = ap.guided.calls
+    assert name == "set_angle" and not target.use_thrust
+    assert target.climb == pytest.approx(climb) and target.attitude == pytest.approx((0.0, 0.0, 0.0))
+
+
+def test_attitude_target_decoding_rates_thrust_option_and_ignores() -> None:
+    ap = _AP()
+    g = GuidedInput(ap, CMAC)
+    c, s = math.cos(0.25), math.sin(0.25)  # yaw 0.5 rad
+    g.handle_attitude(_att(0x07, q=(c, 0.0, 0.0, s)))
+    assert ap.guided.calls[-1][1].attitude == pytest.approx((0.0, 0.0, 0.5))
+    g.handle_attitude(_att(0x80, rates=(0.1, -0.2, 0.3)))  # attitude ignored: rates alone
+    t = ap.guided.calls[-1][1]
+    assert t.attitude is None and t.body_rates == pytest.approx((0.1, -0.2, 0.3))
+    ap.params["GUID_OPTIONS"] = 8  # bit 3: the thrust is thrust
+    g.handle_attitude(_att(0x07, thrust=0.3))
+    t = ap.guided.calls[-1][1]
+    assert t.use_thrust and t.thrust == pytest.approx(0.3) and t.climb == 0.0
+    ap_out = _AP(guided=False)
+    GuidedInput(ap_out, CMAC).handle_attitude(_att(0x07))
+    assert ap_out.guided.calls == []
+
+
+@pytest.mark.parametrize("msg", [
+    _att(0x47),  # thrust ignored
+    _att(0x07, q=(0.9, 0.0, 0.0, 0.0)),  # not unit length
+    _att(0x07, q=(float("nan"), 0.0, 0.0, 0.0)),
+    _att(0x01, rates=(0.0, 0.1, 0.1)),  # some rates but not all
+    _att(0x80, rates=(0.0, float("inf"), 0.0)),
+    _att(0x80, rates=(0.0, 0.0, 1e6)),
+])
+def test_bad_attitude_targets_stop_and_hold(msg) -> None:
+    ap = _AP()
+    GuidedInput(ap, CMAC).handle_attitude(msg)
+    assert ap.guided.calls == [("stop_and_hold",)]

@@ -72,6 +72,15 @@ def _input_shaping_rate(target_rate: float, desired_rate: float, accel_max: floa
     return desired_rate
 
 
+def body_to_euler_rates(roll: float, pitch: float, p: float, q: float, r: float) -> tuple[float, float, float]:
+    """Body rates (rad/s) -> Euler-angle rates at (roll, pitch); pitch kept off +-90 deg."""
+    sr, cr = math.sin(roll), math.cos(roll)
+    cp = math.cos(pitch)
+    cp = math.copysign(max(abs(cp), 0.1), cp)
+    tp = math.sin(pitch) / cp
+    return p + (sr * q + cr * r) * tp, cr * q - sr * r, (sr * q + cr * r) / cp
+
+
 class AttitudeControl:
     """Holds the attitude target; each ``update`` returns body-rate targets (p, q, r) in rad/s."""
 
@@ -134,6 +143,22 @@ class AttitudeControl:
         heading_rate = max(-m, min(m, heading_rate))
         self.rate_y = _input_shaping_angle(wrap_pi(heading - self.yaw_t), c.input_tc, c.accel_yaw_max,
                                            self.rate_y, heading_rate, m, dt)
+
+    def input_rate_bf_roll_pitch_yaw(self, p: float, q: float, r: float, dt: float) -> None:
+        """Body rates (GUIDED attitude targets that ignore the attitude): turned into Euler rates at
+        the target attitude, acceleration-limited, and integrated by ``update``. Unlike ArduPilot's
+        rate input the lean stops at ANGLE_MAX, so a stale rate cannot flip the emulated vehicle."""
+        c = self.cfg
+        er, ep, ey = body_to_euler_rates(self.roll_t, self.pitch_t, p, q, r)
+        m = c.slew_yaw_max
+        self.rate_r = self._rate_within_lean(self.roll_t, _input_shaping_rate(self.rate_r, er, c.accel_roll_max, dt), dt)
+        self.rate_p = self._rate_within_lean(self.pitch_t, _input_shaping_rate(self.rate_p, ep, c.accel_pitch_max, dt), dt)
+        self.rate_y = _input_shaping_rate(self.rate_y, max(-m, min(m, ey)), c.accel_yaw_max, dt)
+
+    def _rate_within_lean(self, angle: float, rate: float, dt: float) -> float:
+        """The rate cut so that one step of it ends at +-ANGLE_MAX at most."""
+        lim = self.cfg.angle_max
+        return max((-lim - angle) / dt, min((lim - angle) / dt, rate)) if dt > 0.0 else 0.0
 
     def set_throttle_out(self, throttle: float, cos_tilt: float, apply_boost: bool = True) -> None:
         """Collective thrust 0..1; angle boost divides by the tilt cosine (get_throttle_boosted)."""

@@ -12,7 +12,13 @@ ArduCopter's handlers (``GCS_Mavlink.cpp``), item by item:
   posvelaccel, vel(+acc) -> velaccel, acc only -> accel, pos only -> destination, else stop;
 - GLOBAL_INT frames 0/5 AMSL, 3/6 above home, 10/11 above terrain (flat world: the origin's
   ground); a bad lat/lon or unknown frame stops; pos+vel does not take terrain altitude.
-Beyond ArduPilot, for safety: a non-finite position or yaw also stops (ArduPilot would fly NaN).
+SET_ATTITUDE_TARGET (``handle_message_set_attitude_target``), also GUIDED only:
+- the thrust ignored, a quaternion off unit length by 1e-3 or more, or only some body rates given
+  -> stop and hold; the attitude ignored -> the body rates alone;
+- thrust 0..1 is a climb rate (0.5 hold, above it up to WPNAV_SPEED_UP, below down to WPNAV_SPEED_DN),
+  or with GUID_OPTIONS bit 3 a collective thrust; a NaN thrust reads as the middle of its range
+  (ArduPilot's constrain_float of NaN).
+Beyond ArduPilot, for safety: a non-finite position, yaw or body rate also stops (ArduPilot would fly NaN).
 """
 
 from __future__ import annotations
@@ -23,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from autopilot_bridge.mavlink.dialect import MAVLinkMessage, mavlink
+from autopilot_bridge.modes.guided_angle import AngleTarget, quaternion_to_euler
 from flightsim.geodesy import GeoPoint, geodetic_to_ned
 
 M = mavlink
@@ -32,6 +39,11 @@ ACC_IGNORE = 0x1C0
 FORCE_SET = 0x200
 YAW_IGNORE = 0x400
 YAW_RATE_IGNORE = 0x800
+ATT_RATES_IGNORE = 0x7  # ATTITUDE_TARGET_TYPEMASK_BODY_{ROLL,PITCH,YAW}_RATE_IGNORE
+ATT_THROTTLE_IGNORE = 0x40
+ATT_ATTITUDE_IGNORE = 0x80
+GUID_OPTION_THRUST_AS_THRUST = 0x8
+MAX_ABS_BODY_RATE = 50.0  # rad/s: beyond any airframe, a bad message
 
 LOCAL_FRAMES = (M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_LOCAL_OFFSET_NED, M.MAV_FRAME_BODY_NED, M.MAV_FRAME_BODY_OFFSET_NED)
 BODY_FRAMES = (M.MAV_FRAME_BODY_NED, M.MAV_FRAME_BODY_OFFSET_NED)
@@ -196,3 +208,48 @@ class GuidedInput:
             self._stop()
             return
         self._dispatch(mask, pos, vel, acc, make_yaw(mask, msg.yaw, msg.yaw_rate, relative=False))
+
+    # --- SET_ATTITUDE_TARGET (82) ---------------------------------------------------------------
+    def handle_attitude(self, msg: MAVLinkMessage) -> None:
+        if not self.ap.in_guided_mode():
+            self.ignored += 1
+            return
+        mask = int(msg.type_mask)
+        if mask & ATT_THROTTLE_IGNORE:
+            self._stop()
+            return
+        attitude = None
+        if not mask & ATT_ATTITUDE_IGNORE:
+            q = tuple(float(v) for v in msg.q)
+            if not all(math.isfinite(v) for v in q) or abs(sum(v * v for v in q) - 1.0) >= 1e-3:
+                self._stop()
+                return
+            attitude = quaternion_to_euler(q)
+        rate_bits = mask & ATT_RATES_IGNORE
+        if rate_bits == 0:
+            rates = (float(msg.body_roll_rate), float(msg.body_pitch_rate), float(msg.body_yaw_rate))
+            if not all(math.isfinite(v) and abs(v) <= MAX_ABS_BODY_RATE for v in rates):
+                self._stop()
+                return
+        elif rate_bits == ATT_RATES_IGNORE:
+            rates = (0.0, 0.0, 0.0)
+        else:
+            self._stop()  # some rates but not all: ill-defined
+            return
+        thrust = float(msg.thrust)
+        if int(self.ap.params["GUID_OPTIONS"]) & GUID_OPTION_THRUST_AS_THRUST:
+            thrust = 0.0 if math.isnan(thrust) else max(-1.0, min(1.0, thrust))
+            target = AngleTarget(attitude, rates, thrust=thrust, use_thrust=True)
+        else:
+            target = AngleTarget(attitude, rates, climb=self.thrust_to_climb(thrust))
+        self.ap.guided.set_angle(target)
+
+    def thrust_to_climb(self, thrust: float) -> float:
+        """The message's thrust 0..1 as a climb rate (m/s up): 0.5 holds the altitude."""
+        thrust = 0.5 if math.isnan(thrust) else max(0.0, min(1.0, thrust))
+        p = self.ap.params
+        if thrust > 0.5:
+            return (thrust - 0.5) * 2.0 * float(p["WPNAV_SPEED_UP"]) * 0.01
+        if thrust < 0.5:
+            return -(0.5 - thrust) * 2.0 * abs(float(p["WPNAV_SPEED_DN"])) * 0.01
+        return 0.0

@@ -184,6 +184,8 @@ class VehicleComponent(Component):
             self.guided.handle_local(msg)
         elif t == "SET_POSITION_TARGET_GLOBAL_INT":
             self.guided.handle_global(msg)
+        elif t == "SET_ATTITUDE_TARGET":
+            self.guided.handle_attitude(msg)
         elif t == "SET_MODE":
             commands.set_mode_common(self, msg.base_mode, msg.custom_mode)  # no ACK in 4.6
         elif t == "REQUEST_DATA_STREAM":

@@ -8,6 +8,8 @@ Sub-modes and what they do each tick:
   position-stabilised (the shaped trajectory integrates position, so drift is corrected).
 - POSVELACCEL: ``set_destination_posvelaccel``; the position target moves with the velocity.
 - ACCEL: ``set_accel``; jerk-limited acceleration, integrated into the velocity/position trajectory.
+- ANGLE: ``set_angle`` (SET_ATTITUDE_TARGET); attitude or body rates with a climb rate or thrust,
+  no horizontal control (modes/guided_angle.py); levels and holds altitude after GUID_TIMEOUT.
 After GUID_TIMEOUT without a new velocity/acceleration target the targets are zeroed: the vehicle
 decelerates (accel/jerk limited) and holds, still in GUIDED. Landed or disarmed, targets are stored but
 the motors stay at ground idle: only NAV_TAKEOFF leaves the ground.
@@ -27,6 +29,7 @@ from autopilot_bridge.control.motors import DesiredSpool
 from autopilot_bridge.control.position import PosConfig
 from autopilot_bridge.modes import ModeNumber
 from autopilot_bridge.modes.base import Mode
+from autopilot_bridge.modes.guided_angle import AngleTarget, GuidedAngle
 from autopilot_bridge.modes.takeoff import AutoTakeoff
 from autopilot_bridge.modes.yaw import NO_YAW, YawRequest
 
@@ -40,6 +43,7 @@ class SubMode(Enum):
     VELACCEL = "velaccel"
     POSVELACCEL = "posvelaccel"
     ACCEL = "accel"
+    ANGLE = "angle"
 
 
 def _vec3(v: Sequence[float] | None, limit: float) -> tuple[float, float, float] | None:
@@ -64,6 +68,7 @@ class ModeGuided(Mode):
         super().__init__(ap)
         self.submode = SubMode.VELACCEL
         self.takeoff = AutoTakeoff(self)
+        self.angle = GuidedAngle(self)
         self.pos_target = (0.0, 0.0, 0.0)  # n, e, up (EKF origin)
         self.vel_target = (0.0, 0.0, 0.0)  # n, e, up
         self.acc_target = (0.0, 0.0, 0.0)
@@ -200,6 +205,15 @@ class ModeGuided(Mode):
         self.update_time = self.ap.now
         return True
 
+    def set_angle(self, target: AngleTarget) -> bool:
+        """An attitude target (already validated by the MAVLink side): starts ANGLE if needed."""
+        if self.submode is not SubMode.ANGLE:
+            self.submode = SubMode.ANGLE
+            self.takeoff.stop()
+            self.angle.start()
+        self.angle.set(target)
+        return True
+
     def stop_and_hold(self) -> None:
         """ModeGuided::init(true): zero velocity target, decelerate and hold where it stops."""
         if self.submode is SubMode.TAKEOFF and self.ap.land_complete:
@@ -219,6 +233,9 @@ class ModeGuided(Mode):
         sub = self.submode
         if sub is SubMode.TAKEOFF:
             self.takeoff.run(dt, self.ap.auto_yaw.heading(dt))
+            return
+        if sub is SubMode.ANGLE:  # handles the ground itself: it may take off
+            self.angle.run(dt)
             return
         if self.is_disarmed_or_landed():
             self.make_safe_ground_handling(dt)
