@@ -69,6 +69,26 @@ def test_a_widened_net_starts_as_the_narrow_one_and_still_learns() -> None:
         _net_config("c5=3")
 
 
+def test_a_deepened_net_starts_near_the_shallow_one_and_its_new_blocks_learn() -> None:
+    from agent.vision.cli import _net_config
+    from agent.vision.model import NetConfig, TinyCenterNet, load_widened
+
+    torch.manual_seed(0)
+    shallow = TinyCenterNet(NetConfig()).eval()
+    deep = TinyCenterNet(_net_config("s2_blocks=1,s4_blocks=3"))
+    load_widened(deep, shallow.state_dict())
+    x = torch.rand(2, 3, 64, 96)
+    with torch.no_grad():
+        a, b = shallow(x), deep.eval()(x)
+    assert not torch.equal(a, b) and float((a - b).abs().max()) < 0.05  # near-identity, not dead
+    deep.train()
+    deep(x).square().sum().backward()
+    assert float(deep.s4[3].block[1][0].weight.grad.abs().sum()) > 0  # the new block gets gradients
+    assert float(deep.s2[0].block[1][1].weight.grad.abs().sum()) > 0
+    with pytest.raises(ValueError, match="shallower"):
+        load_widened(TinyCenterNet(NetConfig()), deep.state_dict())
+
+
 def test_a_box_cut_by_a_crop_or_shift_keeps_its_in_frame_part() -> None:
     # The dataset labels an intruder partly out of frame with the box of its in-frame pixels; training
     # crops and shifts must do the same, not turn the cut intruder into background.

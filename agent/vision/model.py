@@ -31,6 +31,8 @@ class NetConfig:
     c8: int = 48  # stride 8
     c16: int = 96  # stride 16
     head: int = 24
+    s2_blocks: int = 0  # residual blocks at stride 2, right after the stem (fine detail of far intruders)
+    s4_blocks: int = 1  # residual blocks at stride 4
     reg_branch: bool = True  # a 3x3 block of its own for offset + size (the box was the hard part)
     heat_prior: float = 0.01  # initial heat probability (focal-loss practice)
 
@@ -70,7 +72,8 @@ class TinyCenterNet(nn.Module):
         c = config or NetConfig()
         self.config = c
         self.stem = ConvBNReLU(3, c.stem, 3, 2)  # /2
-        self.s4 = nn.Sequential(DWSep(c.stem, c.c4, 2), Residual(DWSep(c.c4, c.c4)))  # /4
+        self.s2 = nn.Sequential(*[Residual(DWSep(c.stem, c.stem)) for _ in range(c.s2_blocks)])  # empty: identity
+        self.s4 = nn.Sequential(DWSep(c.stem, c.c4, 2), *[Residual(DWSep(c.c4, c.c4)) for _ in range(c.s4_blocks)])  # /4
         self.s8 = nn.Sequential(DWSep(c.c4, c.c8, 2), Residual(DWSep(c.c8, c.c8)))  # /8
         self.s16 = nn.Sequential(
             DWSep(c.c8, c.c16, 2), Residual(DWSep(c.c16, c.c16, k=5)), Residual(DWSep(c.c16, c.c16, k=5, dilation=2))
@@ -103,7 +106,7 @@ class TinyCenterNet(nn.Module):
                 self.out.bias[1:5] = reg_bias
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        f4 = self.s4(self.stem(x))
+        f4 = self.s4(self.s2(self.stem(x)))
         f8 = self.s8(f4)
         f16 = self.s16(f8)
         p = self.lat16(f16)
@@ -115,14 +118,20 @@ class TinyCenterNet(nn.Module):
 
 
 def load_widened(model: TinyCenterNet, state: dict[str, torch.Tensor]) -> None:
-    """Load a narrower net's weights into ``model`` so that it computes the same function at first.
+    """Load a smaller net's weights into ``model`` so that it computes (almost) the same function at first.
 
-    Each old tensor fills the leading channels; the weights from new input channels into old output
-    channels are zeroed, so the old channels see exactly what they saw before, while the new ones
-    (random init) still get gradients through those zeroed weights and grow in as training goes on."""
+    Wider: each old tensor fills the leading channels; the weights from new input channels into old
+    output channels are zeroed, so the old channels see exactly what they saw before, while the new
+    ones (random init) still get gradients through those zeroed weights and grow in as training goes on.
+    Deeper: a residual block the old net lacks starts as a near-identity (its last BatchNorm scaled
+    to 0.01, not 0, so that gradients still pass its ReLU) and learns from there."""
     own = model.state_dict()
+    added: set[str] = set()
     with torch.no_grad():
         for key, new in own.items():
+            if key not in state:
+                added.add(key)
+                continue
             old = state[key]
             if old.shape == new.shape:
                 new.copy_(old)
@@ -132,7 +141,21 @@ def load_widened(model: TinyCenterNet, state: dict[str, torch.Tensor]) -> None:
             new[tuple(slice(0, o) for o in old.shape)] = old
             if new.ndim == 4 and new.shape[1] > 1:  # a full (not depthwise) convolution
                 new[: old.shape[0], old.shape[1] :] = 0.0
+    unexpected = set(state) - set(own)
+    if unexpected:
+        raise ValueError(f"cannot load into a shallower net: {sorted(unexpected)[:4]} ...")
     model.load_state_dict(own)
+    residual_added = []
+    for name, module in model.named_modules():
+        if isinstance(module, Residual) and any(k.startswith(name + ".") for k in added):
+            last_bn = [m for m in module.modules() if isinstance(m, nn.BatchNorm2d)][-1]
+            with torch.no_grad():
+                last_bn.weight.fill_(0.01)
+                last_bn.bias.zero_()
+            residual_added.append(name)
+    stray = [k for k in added if not any(k.startswith(r + ".") for r in residual_added)]
+    if stray:
+        raise ValueError(f"{stray[0]}: not in the old weights and not part of an added residual block")
 
 
 def fuse_for_inference(model: TinyCenterNet) -> nn.Module:
