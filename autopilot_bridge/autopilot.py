@@ -52,6 +52,7 @@ from autopilot_bridge.modes import MODE_NAMES, ModeNumber
 from autopilot_bridge.modes.base import Mode, NavState
 from autopilot_bridge.modes.brake import ModeBrake
 from autopilot_bridge.modes.guided import ModeGuided, SubMode
+from autopilot_bridge.modes.guided_nogps import ModeGuidedNoGPS
 from autopilot_bridge.modes.land import ModeLand
 from autopilot_bridge.modes.loiter import ModeLoiter
 from autopilot_bridge.modes.rtl import ModeRTL
@@ -129,7 +130,7 @@ class Autopilot:
         self.pos_active_until = -math.inf
         self.modes: dict[ModeNumber, Mode] = {
             m.number: m for m in (ModeStabilize(self), ModeGuided(self), ModeLoiter(self),
-                                  ModeBrake(self), ModeLand(self), ModeRTL(self))
+                                  ModeBrake(self), ModeLand(self), ModeRTL(self), ModeGuidedNoGPS(self))
         }
         self.guided: ModeGuided = self.modes[ModeNumber.GUIDED]  # type: ignore[assignment]
         self.flightmode: Mode = self.modes[ModeNumber.STABILIZE]
@@ -477,6 +478,9 @@ class Autopilot:
 
     def in_guided_mode(self) -> bool:
         return self.flightmode is self.guided
+
+    def in_guided_nogps(self) -> bool:
+        return self.flightmode.number == ModeNumber.GUIDED_NOGPS
 
     def is_landing(self) -> bool:
         """LAND, or RTL's final landing stage (EXTENDED_SYS_STATE LANDING)."""

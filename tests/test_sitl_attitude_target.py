@@ -16,6 +16,7 @@ from autopilot_bridge.mavlink.dialect import mavlink  # noqa: E402
 from test_sitl_guided import GUIDED, arm_when_ready, last, of, speed, takeoff, want  # noqa: E402
 
 M = mavlink
+GUIDED_NOGPS = 20
 ATTITUDE_ONLY = 0x07  # body rates ignored: the quaternion and the thrust
 RATES_ONLY = 0x80  # attitude ignored: body rates and the thrust
 
@@ -132,3 +133,30 @@ def test_landed_and_armed_a_climbing_attitude_target_takes_off(sitl) -> None:
     ext = last(msgs, "EXTENDED_SYS_STATE") if of(msgs, "EXTENDED_SYS_STATE") else None
     if ext is not None:
         assert ext.landed_state == M.MAV_LANDED_STATE_IN_AIR
+
+
+@pytest.mark.slow
+def test_guided_nogps_arms_lifts_off_on_thrust_and_flies_attitude(sitl) -> None:
+    # DroneKit's set_attitude example: GUIDED_NOGPS, arm, SET_ATTITUDE_TARGET with thrust > 0.5.
+    h = sitl
+    want(h, 20.0)
+    assert h.command(M.MAV_CMD_DO_SET_MODE, 1, GUIDED_NOGPS).result == M.MAV_RESULT_ACCEPTED
+    assert last(h.advance(1500), "HEARTBEAT").custom_mode == GUIDED_NOGPS
+    arm_when_ready(h)
+    yaw0 = last(h.log, "ATTITUDE").yaw
+    msgs = send(h, 5.0, ATTITUDE_ONLY, quat(0.0, 0.0, yaw0), thrust=0.8)
+    lp = last(msgs, "LOCAL_POSITION_NED")
+    assert -lp.z > 4.0 and -lp.vz == pytest.approx(1.5, abs=0.25)  # (0.8 - 0.5) * 2 * 2.5 m/s
+    msgs = send(h, 3.0, ATTITUDE_ONLY, quat(math.radians(-6), 0.0, yaw0))
+    att, lp = last(msgs, "ATTITUDE"), last(msgs, "LOCAL_POSITION_NED")
+    assert att.roll == pytest.approx(math.radians(-6), abs=math.radians(1.5))
+    left = -lp.vx * math.sin(yaw0) + lp.vy * math.cos(yaw0)  # body-right component
+    assert left < -1.0  # rolled left: moving left
+    # a velocity target does nothing in GUIDED_NOGPS; a bad attitude message leaves the last target on
+    for _ in range(10):
+        h.mav.mav.set_position_target_local_ned_send(0, 1, 1, M.MAV_FRAME_LOCAL_NED, 0xDC7, 0, 0, 0, 0, 0, 0,
+                                                     0, 0, 0, 0, 0)
+        h.mav.mav.set_attitude_target_send(0, 1, 1, ATTITUDE_ONLY, [0.9, 0, 0, 0], 0, 0, 0, 0.5)
+        msgs = h.advance(100)
+    assert last(msgs, "ATTITUDE").roll == pytest.approx(math.radians(-6), abs=math.radians(1.5))
+    assert last(h.log, "HEARTBEAT").custom_mode == GUIDED_NOGPS

@@ -211,38 +211,44 @@ class GuidedInput:
 
     # --- SET_ATTITUDE_TARGET (82) ---------------------------------------------------------------
     def handle_attitude(self, msg: MAVLinkMessage) -> None:
-        if not self.ap.in_guided_mode():
+        nogps = bool(getattr(self.ap, "in_guided_nogps", lambda: False)())
+        if not nogps and not self.ap.in_guided_mode():
             self.ignored += 1
             return
+        target = self._attitude_target(msg)
+        if target is None:
+            if nogps:  # ArduPilot re-inits GUIDED, not the running GUIDED_NOGPS: no effect
+                self.ignored += 1
+            else:
+                self._stop()
+            return
+        (self.ap.flightmode if nogps else self.ap.guided).set_angle(target)
+
+    def _attitude_target(self, msg: MAVLinkMessage) -> AngleTarget | None:
+        """The message as an AngleTarget, or None where ArduCopter would stop (see the module doc)."""
         mask = int(msg.type_mask)
         if mask & ATT_THROTTLE_IGNORE:
-            self._stop()
-            return
+            return None
         attitude = None
         if not mask & ATT_ATTITUDE_IGNORE:
             q = tuple(float(v) for v in msg.q)
             if not all(math.isfinite(v) for v in q) or abs(sum(v * v for v in q) - 1.0) >= 1e-3:
-                self._stop()
-                return
+                return None
             attitude = quaternion_to_euler(q)
         rate_bits = mask & ATT_RATES_IGNORE
         if rate_bits == 0:
             rates = (float(msg.body_roll_rate), float(msg.body_pitch_rate), float(msg.body_yaw_rate))
             if not all(math.isfinite(v) and abs(v) <= MAX_ABS_BODY_RATE for v in rates):
-                self._stop()
-                return
+                return None
         elif rate_bits == ATT_RATES_IGNORE:
             rates = (0.0, 0.0, 0.0)
         else:
-            self._stop()  # some rates but not all: ill-defined
-            return
+            return None  # some rates but not all: ill-defined
         thrust = float(msg.thrust)
         if int(self.ap.params["GUID_OPTIONS"]) & GUID_OPTION_THRUST_AS_THRUST:
             thrust = 0.0 if math.isnan(thrust) else max(-1.0, min(1.0, thrust))
-            target = AngleTarget(attitude, rates, thrust=thrust, use_thrust=True)
-        else:
-            target = AngleTarget(attitude, rates, climb=self.thrust_to_climb(thrust))
-        self.ap.guided.set_angle(target)
+            return AngleTarget(attitude, rates, thrust=thrust, use_thrust=True)
+        return AngleTarget(attitude, rates, climb=self.thrust_to_climb(thrust))
 
     def thrust_to_climb(self, thrust: float) -> float:
         """The message's thrust 0..1 as a climb rate (m/s up): 0.5 holds the altitude."""
