@@ -20,6 +20,7 @@ Presets:
 
 from __future__ import annotations
 
+import argparse
 import math
 from dataclasses import asdict, dataclass
 
@@ -96,3 +97,55 @@ def unscale_action(command: VelocityCommand, scale: ActionScale) -> np.ndarray:
     """Physical command -> normalised action (clipped), e.g. to log a hand-flown command."""
     raw = np.array([command.forward_mps, command.right_mps, command.down_mps, command.yaw_rate_rads]) / scale.vector
     return clip_action(raw)
+
+
+@dataclass(frozen=True)
+class AltitudeFloor:
+    """A height above home the chaser's own commands never take it below (a safety shield).
+
+    A chaser following an intruder that lands (or dives) would otherwise follow it into the ground,
+    where the autopilot's land detector disarms it. The descent allowed at ``room`` metres above the
+    floor is sqrt(2 * decel * room): what the vehicle can still brake from at ``decel_mps2`` (half of
+    ArduCopter's default WPNAV_ACCEL_Z of 1 m/s^2, leaving room for the control period and the jerk
+    limit). Below the floor the vehicle climbs at ``recover_mps`` or faster. ``min_m`` 0 switches it
+    off. Height is above home (GLOBAL_POSITION_INT relative_alt): over rising terrain a real flight
+    needs its own margin.
+    """
+
+    min_m: float = 0.0
+    decel_mps2: float = 0.5
+    recover_mps: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("min_m", "decel_mps2", "recover_mps"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"AltitudeFloor.{name} must be finite and >= 0, got {value!r}")
+
+    @property
+    def active(self) -> bool:
+        return self.min_m > 0.0
+
+    def limit(self, command: VelocityCommand, height_m: float | None) -> VelocityCommand:
+        """``command`` with its down velocity limited at height ``height_m`` (None: unknown, unchanged)."""
+        if not self.active or height_m is None or not math.isfinite(height_m):
+            return command
+        room = height_m - self.min_m
+        if room <= 0.0:
+            down = min(command.down_mps, -self.recover_mps)
+        else:
+            down = min(command.down_mps, math.sqrt(2.0 * self.decel_mps2 * room))
+        if down == command.down_mps:
+            return command
+        return VelocityCommand(command.forward_mps, command.right_mps, down, command.yaw_rate_rads)
+
+
+def min_altitude_arg(text: str) -> float:
+    """argparse type of ``--min-altitude``: metres, finite and >= 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected metres, got {text!r}") from None
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"must be finite and >= 0, got {text}")
+    return value

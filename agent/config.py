@@ -13,7 +13,7 @@ import tempfile
 from pathlib import Path
 from typing import Iterator
 
-from agent.action import ActionScale
+from agent.action import ActionScale, AltitudeFloor, min_altitude_arg
 from agent.env import ChaseEnv, EnvConfig
 from agent.reward import RewardConfig
 from agent.sitl_process import PAPER_MISSION, SitlOptions, SitlProcess
@@ -47,6 +47,8 @@ def add_env_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--action-scale", choices=("default", "paper"), default="default",
                    help="action limits: default (8/3/3 m/s, 90 deg/s) or paper (1 m/s, 1 rad/s)")
     g.add_argument("--max-steps", type=int, default=750, help="steps per episode (time limit)")
+    g.add_argument("--min-altitude", type=min_altitude_arg, default=0.0, metavar="M",
+                   help="never command the chaser below M metres above home (default 0: off, as the paper)")
 
 
 def env_config_from_args(args: argparse.Namespace, url: str) -> EnvConfig:
@@ -59,6 +61,7 @@ def env_config_from_args(args: argparse.Namespace, url: str) -> EnvConfig:
         ego_motion=not args.no_ego_motion,
         control_period_s=args.control_period,
         action_scale=ActionScale.preset(args.action_scale),
+        altitude_floor=AltitudeFloor(min_m=args.min_altitude),
         reward=RewardConfig(max_steps=args.max_steps),
     )
 

@@ -28,7 +28,7 @@ import gymnasium as gym
 import numpy as np
 
 from agent import mavlink_numbers as wc
-from agent.action import ACTION_DIM, ActionScale, clip_action, scale_action
+from agent.action import ACTION_DIM, ActionScale, AltitudeFloor, clip_action, scale_action
 from agent.boxsource import BoxSource, TrackerSource, VisionSource
 from agent.kinematics import in_camera_view
 from agent.observation import HISTORY, STEP_SIZE, ObservationBuilder, observation_bounds
@@ -50,6 +50,8 @@ class EnvConfig:
     airborne_reset: bool = True
     source: str = "tracker"  # "tracker" (CAMERA_TRACKING_IMAGE_STATUS) or "vision" (frames + detector)
     action_scale: ActionScale = field(default_factory=ActionScale)
+    # off by default so that evaluations match the paper's unconstrained chaser; `chase fly` sets 3 m
+    altitude_floor: AltitudeFloor = field(default_factory=AltitudeFloor)
     reward: RewardConfig = field(default_factory=RewardConfig)
     telemetry_hz: float | None = None  # None: one report per control period
     tracker_hz: float = 15.0
@@ -199,7 +201,8 @@ class ChaseEnv(gym.Env):
             raise RuntimeError("call reset() before step()")
         if self._pending_step:
             raise RuntimeError("step_async() twice without step_wait()")
-        cmd = scale_action(clip_action(action), self.config.action_scale)
+        cmd = self.config.altitude_floor.limit(scale_action(clip_action(action), self.config.action_scale),
+                                               self.vehicle.telemetry.altitude_m)
         setpoint = (cmd.forward_mps, cmd.right_mps, cmd.down_mps, cmd.yaw_rate_rads)
         if self.config.lockstep:
             self.vehicle.begin_advance(self._period_ms, setpoint=setpoint)

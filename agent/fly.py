@@ -24,7 +24,7 @@ import time
 from typing import Any
 
 from agent import mavlink_numbers as wc
-from agent.action import ActionScale, scale_action
+from agent.action import ActionScale, AltitudeFloor, min_altitude_arg, scale_action
 from agent.boxsource import TrackerSource, VisionSource
 from agent.observation import ObservationBuilder
 from agent.vehicle import MavlinkVehicle, VehicleConfig, VehicleError, VehicleTimeout, mode_name
@@ -65,6 +65,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="action limits; 'policy' = what the policy was trained with (default if unknown)")
     parser.add_argument("--control-period", type=float, default=0.1, help="seconds between setpoints")
     parser.add_argument("--duration", type=float, default=None, help="seconds to chase (default: until Ctrl-C)")
+    parser.add_argument("--min-altitude", type=min_altitude_arg, default=3.0, metavar="M",
+                        help="never command a descent below M metres above home; below it, climb (default 3; "
+                             "0: off). An intruder that lands would otherwise be followed into the ground")
     parser.add_argument("--takeoff-alt", type=float, default=10.0, help="metres above home if it must take off")
     parser.add_argument("--no-mode-change", action="store_true", help="refuse unless already in GUIDED")
     parser.add_argument("--no-arm", action="store_true", help="refuse unless already armed and flying")
@@ -176,6 +179,7 @@ def _retarget_camera(source: Any, sysid: int) -> None:
 def chase(vehicle: MavlinkVehicle, source: Any, policy: Any, scale: ActionScale, args: argparse.Namespace) -> int:
     """The real-time loop: one setpoint per control period until --duration, Ctrl-C or an interruption."""
     builder = ObservationBuilder(scale)
+    floor = AltitudeFloor(min_m=args.min_altitude)
     t = vehicle.telemetry
     policy.reset()
     source.reset()
@@ -192,7 +196,7 @@ def chase(vehicle: MavlinkVehicle, source: Any, policy: Any, scale: ActionScale,
                 log.error("stopping: %s", problem)
                 code = EXIT_INTERRUPTED
                 break
-            cmd = scale_action(policy.act(obs), scale)
+            cmd = floor.limit(scale_action(policy.act(obs), scale), t.altitude_m)
             vehicle.send_velocity_body(cmd.forward_mps, cmd.right_mps, cmd.down_mps, cmd.yaw_rate_rads)
             next_tick += period
             vehicle.pump(max(0.0, next_tick - time.monotonic()))

@@ -58,6 +58,7 @@ class ReplayConfig:
     duration_s: float | None = None  # None: the mission's (plus its trigger delay)
     control_period_s: float = 0.1
     action_scale: str = "default"
+    min_altitude_m: float = 0.0  # the chaser's altitude floor above home (0: off)
     detector: str | None = None
     instance: int = 0
     connect: str | None = None
@@ -103,6 +104,8 @@ def prepare(cfg: ReplayConfig) -> PreparedReplay:
         raise BadInput(f"--control-period must be in 0.001..10 s, got {cfg.control_period_s}")
     if cfg.duration_s is not None and not (0 < cfg.duration_s <= 3600):
         raise BadInput(f"--duration must be in (0, 3600] s, got {cfg.duration_s}")
+    if not (math.isfinite(cfg.min_altitude_m) and cfg.min_altitude_m >= 0):
+        raise BadInput(f"--min-altitude must be >= 0 m, got {cfg.min_altitude_m}")
     try:
         path = resolve(cfg.mission)
         mission = load_mission(path)
@@ -176,7 +179,7 @@ def _env_args(prep: PreparedReplay) -> argparse.Namespace:
 
 
 def _env_config(prep: PreparedReplay, trained_scale: Any) -> Any:
-    from agent.action import ActionScale
+    from agent.action import ActionScale, AltitudeFloor
     from agent.env import EnvConfig
     from agent.reward import RewardConfig
 
@@ -189,7 +192,7 @@ def _env_config(prep: PreparedReplay, trained_scale: Any) -> Any:
     reward = RewardConfig(max_steps=prep.steps, lost_steps=prep.steps + 1)
     return EnvConfig(url="", lockstep=not cfg.realtime, source="tracker" if cfg.camera == "tracker" else "vision",
                      detector_weights=cfg.detector, control_period_s=cfg.control_period_s, action_scale=scale,
-                     reward=reward)
+                     altitude_floor=AltitudeFloor(min_m=cfg.min_altitude_m), reward=reward)
 
 
 def _tuple(a: Any) -> tuple[float, ...] | None:
@@ -399,6 +402,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="simulated seconds to fly (default: the mission's duration)")
     parser.add_argument("--control-period", type=float, default=0.1, help="seconds of simulated time per step")
     parser.add_argument("--action-scale", choices=("default", "paper"), default="default")
+    parser.add_argument("--min-altitude", type=float, default=0.0, metavar="M",
+                        help="never command the chaser below M metres above home (default 0: off)")
     parser.add_argument("--detector", default=None, help="--camera frames: detector weights (default: shipped)")
     parser.add_argument("-I", "--instance", type=int, default=0, help="SITL instance N (ports 5760+10N, 14550+10N)")
     parser.add_argument("--connect", metavar="URL", default=None,
@@ -413,8 +418,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def config_from_args(args: argparse.Namespace) -> ReplayConfig:
     return ReplayConfig(mission=args.mission or "", policy=args.policy, seed=args.seed, out=args.out,
                         realtime=args.realtime, camera=args.camera, duration_s=args.duration,
-                        control_period_s=args.control_period, action_scale=args.action_scale, detector=args.detector,
-                        instance=args.instance, connect=args.connect, sitl_args=list(args.sitl_arg),
+                        control_period_s=args.control_period, action_scale=args.action_scale,
+                        min_altitude_m=args.min_altitude, detector=args.detector, instance=args.instance, connect=args.connect, sitl_args=list(args.sitl_arg),
                         video=not args.no_video, progress=not args.no_progress)
 
 

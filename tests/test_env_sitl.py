@@ -135,3 +135,33 @@ def test_guided_workflow_from_the_ground_in_lockstep(tmp_path) -> None:
     finally:
         v.close()
         proc.stop()
+
+
+def test_altitude_floor_stops_a_full_descent_above_it(lockstep_env) -> None:
+    from dataclasses import replace
+
+    from agent.action import AltitudeFloor
+
+    env = lockstep_env
+    dive = np.array([0.0, 0.0, 1.0, 0.0], np.float32)  # full speed down (3 m/s)
+
+    def lowest(floor_m: float, steps: int = 45) -> tuple[float, float]:
+        env.reset(options={"sim_seed": 11})
+        start = env.vehicle.telemetry.altitude_m
+        env.config.altitude_floor = AltitudeFloor(min_m=start - floor_m) if floor_m else AltitudeFloor()
+        low = start
+        for _ in range(steps):
+            _, _, term, trunc, _ = env.step(dive)
+            low = min(low, env.vehicle.telemetry.altitude_m)
+            if term or trunc:
+                break
+        return start, low
+
+    saved = env.config.altitude_floor
+    try:
+        start, low = lowest(3.0)  # the floor 3 m below the start (about 6 m above home)
+        assert start - 3.0 - 0.5 < low < start - 1.5
+        start, low_free = lowest(0.0, steps=30)  # unconstrained, 3 s of it: below that floor
+        assert low_free < start - 3.5 and low_free > 0.3
+    finally:
+        env.config = replace(env.config, altitude_floor=saved)

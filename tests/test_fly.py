@@ -79,3 +79,11 @@ def test_vision_source_refuses_without_frames_or_with_an_impossible_camera(caplo
     finally:
         fake.close()
     assert 22 not in fake.commands
+
+
+def test_a_negative_or_non_finite_altitude_floor_is_refused_before_connecting(capsys) -> None:
+    for bad in ("-1", "nan"):
+        with pytest.raises(SystemExit) as exc:
+            _fly(_free_port(), "--min-altitude", bad)
+        assert exc.value.code == 2
+        assert "--min-altitude" in capsys.readouterr().err

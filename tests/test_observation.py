@@ -133,3 +133,28 @@ def test_episode_result_scores_the_ground_truth_view():
     assert res.tracked_truth and res.true_in_view_fraction == pytest.approx(2 / 6)
     res.count_truth(False)  # a third step out in a row: truly lost, whatever the policy's boxes said
     assert res.tracked and not res.tracked_truth
+
+
+def test_altitude_floor_fades_descent_and_climbs_back_below_it():
+    from agent.action import AltitudeFloor, min_altitude_arg
+
+    down = VelocityCommand(2.0, 0.5, 3.0, 0.1)
+    up = VelocityCommand(2.0, 0.5, -1.5, 0.1)
+    off = AltitudeFloor()
+    assert not off.active and off.limit(down, 0.5) is down
+    floor = AltitudeFloor(min_m=3.0, decel_mps2=0.5, recover_mps=1.0)
+    assert floor.limit(down, 12.0) is down  # 9 m of room: 3 m/s can still brake, unchanged
+    assert floor.limit(down, None) is down and floor.limit(down, math.nan) is down  # no telemetry yet
+    assert floor.limit(down, 4.0).down_mps == pytest.approx(1.0)  # 1 m of room: sqrt(2 * 0.5 * 1)
+    assert floor.limit(down, 3.0).down_mps == pytest.approx(-1.0)  # at the floor: climb back
+    assert floor.limit(down, 1.0).down_mps == pytest.approx(-1.0)
+    assert floor.limit(up, 1.0) is up  # a faster climb is kept
+    assert floor.limit(up, 4.0) is up
+    limited = floor.limit(down, 2.0)
+    assert (limited.forward_mps, limited.right_mps, limited.yaw_rate_rads) == (2.0, 0.5, 0.1)
+    with pytest.raises(ValueError, match="min_m"):
+        AltitudeFloor(min_m=-1.0)
+    assert min_altitude_arg("2.5") == 2.5
+    for bad in ("-1", "nan", "inf", "three"):
+        with pytest.raises(Exception, match="metres|finite"):
+            min_altitude_arg(bad)
