@@ -93,7 +93,10 @@ def mine(detector: Detector, samples: list[Sample], out: Path, split: str = "tra
             meta_lines.append(json.dumps({**rec, "stem": name}))
     with (out / f"{split}.jsonl").open("a") as f:
         f.writelines(line + "\n" for line in meta_lines)
-    (out / "data.yaml").write_text(f"path: {out.resolve()}\ntrain: images/train\nval: images/val\nnc: 1\nnames: [intruder]\n")
+    # no val split of its own (chase detector train validates on the other roots); YOLO tools need
+    # a val key, so it names the training images rather than a folder that does not exist
+    (out / "data.yaml").write_text(f"path: {out.resolve()}\ntrain: images/train\nval: images/train\nnc: 1\n"
+                                   "names: [intruder]\n")
     log.info("mined %d of %d frames (%d misses, %d with a false alarm) x%d -> %s", counts["mined"],
              counts["frames"], counts["misses"], counts["false_alarms"], config.repeat, out)
     return counts
