@@ -47,11 +47,18 @@ def test_attitude_target_leans_holds_altitude_climbs_turns_and_times_out(sitl) -
     h = sitl
     want(h, 20.0)
     takeoff(h, 10.0)
+    # ATTITUDE_TARGET is sent on request only, as ArduCopter's send_attitude_target
+    ack = h.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE_TARGET, 1e5)
+    assert ack.result == M.MAV_RESULT_ACCEPTED
     h.advance(2000)
     yaw0 = last(h.log, "ATTITUDE").yaw
     # 10 deg nose down at the current heading, thrust 0.5: leans, speeds up forward, keeps 10 m.
     msgs = send(h, 4.0, ATTITUDE_ONLY, quat(0.0, math.radians(-10), yaw0))
     att, lp = last(msgs, "ATTITUDE"), last(msgs, "LOCAL_POSITION_NED")
+    target = last(msgs, "ATTITUDE_TARGET")
+    w, x, y, z = target.q
+    assert math.asin(2 * (w * y - z * x)) == pytest.approx(math.radians(-10), abs=math.radians(0.5))
+    assert target.type_mask == 0 and 0.2 < target.thrust < 0.8
     assert att.pitch == pytest.approx(math.radians(-10), abs=math.radians(2))
     assert abs(att.roll) < math.radians(2) and abs(wrap(att.yaw - yaw0)) < math.radians(3)
     assert speed(lp) > 3.0  # no velocity controller: the lean keeps accelerating it

@@ -89,6 +89,21 @@ def attitude_quaternion(v: VehicleView, now: float, c: Context) -> MAVLinkMessag
     return M.MAVLink_attitude_quaternion_message(v.boot_ms(now), q[0], q[1], q[2], q[3], pr, qr, rr, [0.0] * 4)
 
 
+def attitude_target(v: VehicleView, now: float, c: Context) -> MAVLinkMessage | None:
+    """GCS_MAVLINK_Copter::send_attitude_target: the controller's target quaternion, body-rate target
+    and throttle in, type_mask 0 (everything sent, whatever the last SET_ATTITUDE_TARGET ignored)."""
+    t = v.attitude_target()
+    if t is None:
+        return None
+    (roll, pitch, yaw), (p, q, r), thrust = t
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    quat = [cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy]
+    return M.MAVLink_attitude_target_message(v.boot_ms(now), 0, quat, p, q, r, thrust)
+
+
 def local_position_ned(v: VehicleView, now: float, c: Context) -> MAVLinkMessage | None:
     if not v.position_ok(now):
         return None  # send_local_position: not without a position estimate
@@ -334,6 +349,7 @@ def autopilot_version(v: VehicleView, now: float, c: Context) -> MAVLinkMessage:
 BUILDERS: dict[int, Callable[[VehicleView, float, Context], MAVLinkMessage | None]] = {
     M.MAVLINK_MSG_ID_ATTITUDE: attitude,
     M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: attitude_quaternion,
+    M.MAVLINK_MSG_ID_ATTITUDE_TARGET: attitude_target,
     M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: local_position_ned,
     M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: global_position_int,
     M.MAVLINK_MSG_ID_VFR_HUD: vfr_hud,

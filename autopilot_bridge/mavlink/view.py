@@ -164,6 +164,15 @@ class VehicleView:
             return a if np.all(np.isfinite(a)) else None
         return pick(t.position_ned, 0x7), pick(t.velocity_ned, 0x38), pick(t.accel_ned, 0x1C0), None, None
 
+    def attitude_target(self) -> tuple[tuple[float, float, float], tuple[float, float, float], float] | None:
+        """(roll, pitch, yaw) the attitude controller is steering to, its body-rate target, and the
+        collective it was given (ATTITUDE_TARGET); None for a core without an attitude controller."""
+        att = getattr(self.ap, "att", None)
+        if att is None:
+            return None
+        return ((float(att.roll_t), float(att.pitch_t), float(att.yaw_t)),
+                tuple(float(v) for v in att.body_rate_target), float(att.throttle_in))
+
     def throttle(self) -> float:
         """Collective 0..1 (VFR_HUD throttle, the battery model's load)."""
         fn = getattr(self.ap, "throttle_pct", None)
