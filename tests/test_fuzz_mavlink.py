@@ -82,6 +82,18 @@ def _targeted_setpoint(rng: random.Random):
                                                          mask, *vals)
 
 
+def _targeted_attitude(rng: random.Random):
+    """SET_ATTITUDE_TARGET as a companion computer sends it, with hostile quaternions, rates and thrust."""
+    mask = rng.choice((0x07, 0x80, 0x47, 0x00, 0x03, 0xFF, 0x87))
+    if rng.random() < 0.5:
+        a = rng.uniform(-math.pi, math.pi)
+        q = [math.cos(a / 2), 0.0, math.sin(a / 2) * rng.choice((1, 0)), 0.0]
+    else:
+        q = [_num(rng) for _ in range(4)]
+    return M.MAVLink_set_attitude_target_message(0, rng.choice((1, 1, 2, 0)), 1, mask, q,
+                                                 _num(rng), _num(rng), _num(rng), _num(rng))
+
+
 def _targeted_command(rng: random.Random):
     """A command the autopilot handles, with hostile parameters (never the forced-disarm magic)."""
     cmd = rng.choice((M.MAV_CMD_DO_SET_MODE, M.MAV_CMD_COMPONENT_ARM_DISARM, M.MAV_CMD_NAV_TAKEOFF,
@@ -89,7 +101,7 @@ def _targeted_command(rng: random.Random):
                       M.MAV_CMD_REQUEST_MESSAGE, M.MAV_CMD_DO_REPOSITION, M.MAV_CMD_GET_HOME_POSITION))
     p = [_num(rng) for _ in range(7)]
     if cmd == M.MAV_CMD_DO_SET_MODE and rng.random() < 0.5:
-        p[0], p[1] = 1.0, rng.choice((0, 2, 4, 5, 6, 9, 17, 8, 99))
+        p[0], p[1] = 1.0, rng.choice((0, 2, 4, 5, 6, 9, 17, 20, 8, 99))
     return M.MAVLink_command_long_message(rng.choice((1, 2, 0)), rng.choice((1, 0)), cmd, 0, *p)
 
 
@@ -97,7 +109,7 @@ def _datagrams(rng: random.Random, n: int):
     ids = [i for i in M.mavlink_map if i not in NEVER]
     # weight the messages the vehicle acts on
     hot = [M.MAVLINK_MSG_ID_COMMAND_LONG, M.MAVLINK_MSG_ID_COMMAND_INT, M.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED,
-           M.MAVLINK_MSG_ID_SET_POSITION_TARGET_GLOBAL_INT, M.MAVLINK_MSG_ID_SET_MODE, M.MAVLINK_MSG_ID_PARAM_REQUEST_READ,
+           M.MAVLINK_MSG_ID_SET_POSITION_TARGET_GLOBAL_INT, M.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET, M.MAVLINK_MSG_ID_SET_MODE, M.MAVLINK_MSG_ID_PARAM_REQUEST_READ,
            M.MAVLINK_MSG_ID_MISSION_COUNT, M.MAVLINK_MSG_ID_MISSION_ITEM_INT, M.MAVLINK_MSG_ID_REQUEST_DATA_STREAM,
            M.MAVLINK_MSG_ID_TIMESYNC, M.MAVLINK_MSG_ID_HEARTBEAT, M.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL]
     enc = MAVLink(None, srcSystem=255, srcComponent=0)
@@ -126,8 +138,10 @@ def _datagrams(rng: random.Random, n: int):
             yield bytes(b)
         else:  # valid, hostile values
             r2 = rng.random()
-            if r2 < 0.2:
+            if r2 < 0.15:
                 msg = _targeted_setpoint(rng)
+            elif r2 < 0.22:
+                msg = _targeted_attitude(rng)
             elif r2 < 0.3:
                 msg = _targeted_command(rng)
             else:
