@@ -49,6 +49,8 @@ from autopilot_bridge.control.rate import RateControl
 from autopilot_bridge.estimator import Estimator
 from autopilot_bridge.failsafe import Failsafes
 from autopilot_bridge.modes import MODE_NAMES, ModeNumber
+from autopilot_bridge.mission_items import MissionCommand
+from autopilot_bridge.modes.auto import ModeAuto
 from autopilot_bridge.modes.base import Mode, NavState
 from autopilot_bridge.modes.brake import ModeBrake
 from autopilot_bridge.modes.guided import ModeGuided, SubMode
@@ -128,9 +130,13 @@ class Autopilot:
         self.home_set = False
         self.home_version = 0  # bumps whenever home is set or moved (send HOME_POSITION)
         self.pos_active_until = -math.inf
+        self.mission: list[MissionCommand] = []  # item 0 = home; flown by AUTO
+        self.mission_current = 0  # MISSION_CURRENT seq
+        self.mission_reached: list[int] = []  # seqs reached since the MAVLink layer last looked
         self.modes: dict[ModeNumber, Mode] = {
             m.number: m for m in (ModeStabilize(self), ModeGuided(self), ModeLoiter(self),
-                                  ModeBrake(self), ModeLand(self), ModeRTL(self), ModeGuidedNoGPS(self))
+                                  ModeBrake(self), ModeLand(self), ModeRTL(self), ModeGuidedNoGPS(self),
+                                  ModeAuto(self))
         }
         self.guided: ModeGuided = self.modes[ModeNumber.GUIDED]  # type: ignore[assignment]
         self.flightmode: Mode = self.modes[ModeNumber.STABILIZE]
@@ -478,6 +484,51 @@ class Autopilot:
 
     def in_guided_mode(self) -> bool:
         return self.flightmode is self.guided
+
+    def set_mission(self, commands: list[MissionCommand]) -> None:
+        """A new mission (upload or clear). AUTO carries on at the same index, as AP_Mission does."""
+        self.mission = list(commands)
+        auto: ModeAuto = self.modes[ModeNumber.AUTO]  # type: ignore[assignment]
+        if auto.current >= len(self.mission):
+            auto.current = 0
+            self.mission_current = 0
+
+    def mission_status(self) -> tuple[int, int, int, int]:
+        """(seq, total, MISSION_STATE, mission_mode) for MISSION_CURRENT (GCS_Common send_mission_current)."""
+        n = len(self.mission)
+        auto: ModeAuto = self.modes[ModeNumber.AUTO]  # type: ignore[assignment]
+        in_auto = self.flightmode is auto
+        if n <= 1:
+            state = 1  # MISSION_STATE_NO_MISSION
+        elif auto.complete:
+            state = 5  # COMPLETE
+        elif in_auto:
+            state = 3  # ACTIVE
+        elif auto.current > 0:
+            state = 4  # PAUSED
+        else:
+            state = 2  # NOT_STARTED
+        return self.mission_current, max(n - 1, 0), state, 1 if in_auto else 0
+
+    def set_mission_current(self, seq: int) -> bool:
+        """MISSION_SET_CURRENT / DO_SET_MISSION_CURRENT: the next command AUTO flies (1..N-1)."""
+        auto: ModeAuto = self.modes[ModeNumber.AUTO]  # type: ignore[assignment]
+        if not 1 <= seq < len(self.mission):
+            return False
+        if self.flightmode is auto:
+            auto.restart(seq)
+        else:
+            auto.current = self.mission_current = seq
+            auto.complete = False
+        return True
+
+    def start_mission(self) -> CommandOutcome:
+        """MAV_CMD_MISSION_START: switch to AUTO; a finished mission starts again from item 1."""
+        auto: ModeAuto = self.modes[ModeNumber.AUTO]  # type: ignore[assignment]
+        out = self.request_mode(ModeNumber.AUTO)
+        if out.result == 0 and auto.complete:
+            auto.restart(1)
+        return out
 
     def in_guided_nogps(self) -> bool:
         return self.flightmode.number == ModeNumber.GUIDED_NOGPS

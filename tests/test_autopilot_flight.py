@@ -346,3 +346,30 @@ def test_attitude_target_with_raw_thrust_descends_then_timeout_levels_and_holds_
     sim.run(3.0)
     assert abs(sim.s.euler[0]) < math.radians(2) and abs(sim.s.euler[1]) < math.radians(2)
     assert abs(sim.s.position_ned[2] - z0) < 0.5 and abs(sim.s.velocity_ned[2]) < 0.3
+
+
+def test_auto_skips_bad_and_unknown_items_and_lands_at_the_end() -> None:
+    from autopilot_bridge.mission_items import MissionCommand as C
+
+    sim = Sim()
+    sim.arm_guided()
+    nan, inf = math.nan, math.inf
+    sim.ap.set_mission([
+        C(0, 16, 0),  # home: never flown
+        C(1, 22, 3, alt_m=nan),  # takeoff to NaN: skipped
+        C(2, 22, 3, alt_m=6.0),
+        C(3, 16, 3, lat_deg=1e9, lon_deg=0.5, alt_m=6.0),  # impossible latitude: skipped
+        C(4, 999, 3),  # not a command AUTO knows: skipped
+        C(5, 178, 3, param2=inf),  # DO_CHANGE_SPEED to inf: ignored
+        C(6, 16, 99, lat_deg=-35.3, lon_deg=149.1, alt_m=6.0),  # unknown frame: skipped
+        C(7, 16, 3, alt_m=1e30),  # here, at an absurd height: skipped
+        C(8, 19, 3, param1=nan),  # LOITER_TIME here for NaN s: no hold
+        C(9, 21, 3),  # LAND here
+    ])
+    assert sim.ap.request_mode(ModeNumber.AUTO).accepted
+    sim.run(60.0, until=lambda: not sim.ap.armed)
+    assert not sim.ap.armed and sim.ap.land_complete
+    texts = [t for _, t in sim.ap.pop_statustexts()]
+    assert sum("Skipping" in t for t in texts) == 5, texts
+    assert "Reached command #2" in texts and "Reached command #9" in texts
+    assert np.all(np.isfinite(sim.s.position_ned)) and abs(sim.s.position_ned[0]) < 1.0

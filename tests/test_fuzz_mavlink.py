@@ -98,10 +98,11 @@ def _targeted_command(rng: random.Random):
     """A command the autopilot handles, with hostile parameters (never the forced-disarm magic)."""
     cmd = rng.choice((M.MAV_CMD_DO_SET_MODE, M.MAV_CMD_COMPONENT_ARM_DISARM, M.MAV_CMD_NAV_TAKEOFF,
                       M.MAV_CMD_CONDITION_YAW, M.MAV_CMD_DO_CHANGE_SPEED, M.MAV_CMD_SET_MESSAGE_INTERVAL,
-                      M.MAV_CMD_REQUEST_MESSAGE, M.MAV_CMD_DO_REPOSITION, M.MAV_CMD_GET_HOME_POSITION))
+                      M.MAV_CMD_REQUEST_MESSAGE, M.MAV_CMD_DO_REPOSITION, M.MAV_CMD_GET_HOME_POSITION,
+                      M.MAV_CMD_MISSION_START, M.MAV_CMD_DO_SET_MISSION_CURRENT))
     p = [_num(rng) for _ in range(7)]
     if cmd == M.MAV_CMD_DO_SET_MODE and rng.random() < 0.5:
-        p[0], p[1] = 1.0, rng.choice((0, 2, 4, 5, 6, 9, 17, 20, 8, 99))
+        p[0], p[1] = 1.0, rng.choice((0, 2, 3, 4, 5, 6, 9, 17, 20, 8, 99))
     return M.MAVLink_command_long_message(rng.choice((1, 2, 0)), rng.choice((1, 0)), cmd, 0, *p)
 
 
@@ -110,7 +111,8 @@ def _datagrams(rng: random.Random, n: int):
     # weight the messages the vehicle acts on
     hot = [M.MAVLINK_MSG_ID_COMMAND_LONG, M.MAVLINK_MSG_ID_COMMAND_INT, M.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED,
            M.MAVLINK_MSG_ID_SET_POSITION_TARGET_GLOBAL_INT, M.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET, M.MAVLINK_MSG_ID_SET_MODE, M.MAVLINK_MSG_ID_PARAM_REQUEST_READ,
-           M.MAVLINK_MSG_ID_MISSION_COUNT, M.MAVLINK_MSG_ID_MISSION_ITEM_INT, M.MAVLINK_MSG_ID_REQUEST_DATA_STREAM,
+           M.MAVLINK_MSG_ID_MISSION_COUNT, M.MAVLINK_MSG_ID_MISSION_ITEM_INT, M.MAVLINK_MSG_ID_MISSION_SET_CURRENT,
+           M.MAVLINK_MSG_ID_REQUEST_DATA_STREAM,
            M.MAVLINK_MSG_ID_TIMESYNC, M.MAVLINK_MSG_ID_HEARTBEAT, M.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL]
     enc = MAVLink(None, srcSystem=255, srcComponent=0)
     valid_pool: list[bytes] = []

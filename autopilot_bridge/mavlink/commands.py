@@ -222,6 +222,25 @@ def request_autopilot_capabilities(vc, c: Cmd, link, now, after) -> int:
     return R_ACCEPTED
 
 
+def mission_start(vc, c: Cmd, link, now, after) -> int:
+    """MAV_CMD_MISSION_START (Copter: params ignored): AUTO, and a finished mission starts over."""
+    fn = getattr(vc.ap, "start_mission", None)
+    if not callable(fn):
+        return R_UNSUPPORTED
+    return R_ACCEPTED if _outcome(vc, fn()) == R_ACCEPTED else R_FAILED
+
+
+def set_mission_current(vc, c: Cmd, link, now, after) -> int:
+    """MAV_CMD_DO_SET_MISSION_CURRENT: the next command AUTO flies (param1 = seq)."""
+    fn = getattr(vc.ap, "set_mission_current", None)
+    if not callable(fn):
+        return R_UNSUPPORTED
+    if not math.isfinite(c.p1) or not fn(int(c.p1)):
+        return R_DENIED
+    after.append(lambda: vc.send_now(M.MAVLINK_MSG_ID_MISSION_CURRENT, None, now))
+    return R_ACCEPTED
+
+
 def get_home_position(vc, c: Cmd, link, now, after) -> int:
     if vc.view.home() is None:
         return R_FAILED
@@ -248,6 +267,8 @@ HANDLERS: dict[int, Callable[..., int]] = {
     M.MAV_CMD_NAV_RETURN_TO_LAUNCH: _mode_cmd(MODE_RTL),
     M.MAV_CMD_NAV_LOITER_UNLIM: _mode_cmd(MODE_LOITER),
     M.MAV_CMD_DO_REPOSITION: do_reposition,
+    M.MAV_CMD_MISSION_START: mission_start,
+    M.MAV_CMD_DO_SET_MISSION_CURRENT: set_mission_current,
     M.MAV_CMD_SET_MESSAGE_INTERVAL: set_message_interval,
     M.MAV_CMD_GET_MESSAGE_INTERVAL: get_message_interval,
     M.MAV_CMD_REQUEST_MESSAGE: request_message,

@@ -3,8 +3,8 @@
 A fresh vehicle has count 0. Downloads: MISSION_REQUEST_LIST -> MISSION_COUNT, then one
 MISSION_ITEM_INT per MISSION_REQUEST_INT (or MISSION_ITEM per MISSION_REQUEST); the GCS's final
 MISSION_ACK is ignored. Uploads: MISSION_COUNT -> MISSION_REQUEST_INT for each item -> MISSION_ACK
-ACCEPTED (count 0: immediate ACK). MISSION_CLEAR_ALL -> ACK. Items are stored, not flown (AUTO is
-not emulated).
+ACCEPTED (count 0: immediate ACK). MISSION_CLEAR_ALL -> ACK. Each new mission (type 0) goes to the
+core as MissionCommands, which AUTO flies (modes/auto.py); fence and rally items are stored only.
 """
 
 from __future__ import annotations
@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 from autopilot_bridge.mavlink.dialect import MAVLinkMessage, mavlink
+from autopilot_bridge.mission_items import MissionCommand
 
 if TYPE_CHECKING:
     from autopilot_bridge.mavlink.component import Component
@@ -38,6 +39,17 @@ class MissionProtocol:
         self.items: dict[int, list[MAVLinkMessage]] = {t: [] for t in TYPES}
         self._uploads: dict[int, _Upload] = {}
 
+    def resend_to_core(self) -> None:
+        self._changed(M.MAV_MISSION_TYPE_MISSION)
+
+    def _changed(self, mtype: int) -> None:
+        """The mission (type 0) changed: hand the core its commands (a core without AUTO ignores them)."""
+        if mtype != M.MAV_MISSION_TYPE_MISSION:
+            return
+        set_mission = getattr(getattr(self.comp, "ap", None), "set_mission", None)
+        if callable(set_mission):
+            set_mission([to_command(it) for it in self.items[mtype]])
+
     def _ack(self, src: MAVLinkMessage, link: "Link", result: int, mtype: int) -> None:
         self.comp.send(M.MAVLink_mission_ack_message(src.get_srcSystem(), src.get_srcComponent(), result, mtype), link)
 
@@ -56,8 +68,10 @@ class MissionProtocol:
             if mtype == M.MAV_MISSION_TYPE_ALL:
                 for k in self.items:
                     self.items[k] = []
+                    self._changed(k)
             elif mtype in self.items:
                 self.items[mtype] = []
+                self._changed(mtype)
             else:
                 self._ack(msg, link, M.MAV_MISSION_UNSUPPORTED, mtype)
                 return True
@@ -76,6 +90,7 @@ class MissionProtocol:
             count = int(msg.count)
             if count == 0:
                 self.items[mtype] = []
+                self._changed(mtype)
                 self._uploads.pop(mtype, None)
                 self._ack(msg, link, M.MAV_MISSION_ACCEPTED, mtype)
             elif count > MAX_ITEMS:
@@ -96,6 +111,7 @@ class MissionProtocol:
             else:
                 self.items[mtype] = up.items
                 del self._uploads[mtype]
+                self._changed(mtype)
                 self._ack(msg, link, M.MAV_MISSION_ACCEPTED, mtype)
         return True
 
@@ -121,3 +137,12 @@ class MissionProtocol:
                                                  it.command, 0, it.autocontinue, it.param1, it.param2, it.param3,
                                                  it.param4, xf, yf, it.z, mtype)
         self.comp.send(out, link)
+
+
+def to_command(it: MAVLinkMessage) -> MissionCommand:
+    """MISSION_ITEM(_INT) -> MissionCommand (lat/lon in degrees whichever message carried them)."""
+    is_int = it.get_type() == "MISSION_ITEM_INT"
+    lat = float(it.x) * 1e-7 if is_int else float(it.x)
+    lon = float(it.y) * 1e-7 if is_int else float(it.y)
+    return MissionCommand(int(it.seq), int(it.command), int(it.frame), float(it.param1), float(it.param2),
+                          float(it.param3), float(it.param4), lat, lon, float(it.z))

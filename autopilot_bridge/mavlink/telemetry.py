@@ -254,7 +254,11 @@ def meminfo(v: VehicleView, now: float, c: Context) -> MAVLinkMessage:
 
 
 def mission_current(v: VehicleView, now: float, c: Context) -> MAVLinkMessage:
-    return M.MAVLink_mission_current_message(0, 0, M.MISSION_STATE_NO_MISSION, 0)
+    fn = getattr(v.ap, "mission_status", None)
+    if not callable(fn):
+        return M.MAVLink_mission_current_message(0, 0, M.MISSION_STATE_NO_MISSION, 0)
+    seq, total, state, mode = fn()
+    return M.MAVLink_mission_current_message(seq, total, state, mode)
 
 
 def nav_controller_output(v: VehicleView, now: float, c: Context) -> MAVLinkMessage:

@@ -60,6 +60,8 @@ class VehicleComponent(Component):
         self._next_timesync = 0.0
         self._next_battery = 0.0
         self._next_house = -1.0
+        if hasattr(self, "mission"):  # a rebooted core keeps the stored mission, as ArduPilot's storage
+            self.mission.resend_to_core()
 
     # --- heartbeat ----------------------------------------------------------------------------
     def base_mode(self) -> int:
@@ -156,6 +158,9 @@ class VehicleComponent(Component):
             self.view.battery.update(now_s, self.view.throttle())
         for severity, text in self.ap.pop_statustexts():
             self.send_text(severity, text)
+        reached = getattr(self.ap, "mission_reached", None)
+        while reached:  # AUTO reached a command: MISSION_ITEM_REACHED to every link (after its text)
+            self.send(M.MAVLink_mission_item_reached_message(reached.pop(0)))
         if self.view.home() is not None:
             version = self.view.home_version()
             if version != self._last_home:  # set or moved (arming resets home)
@@ -186,6 +191,8 @@ class VehicleComponent(Component):
             self.guided.handle_global(msg)
         elif t == "SET_ATTITUDE_TARGET":
             self.guided.handle_attitude(msg)
+        elif t == "MISSION_SET_CURRENT":
+            self._mission_set_current(int(msg.seq))
         elif t == "SET_MODE":
             commands.set_mode_common(self, msg.base_mode, msg.custom_mode)  # no ACK in 4.6
         elif t == "REQUEST_DATA_STREAM":
@@ -197,6 +204,12 @@ class VehicleComponent(Component):
             self._ftp_nak(msg, link)
         elif self.params.handle(msg, link) or self.mission.handle(msg, link):
             pass
+
+    def _mission_set_current(self, seq: int) -> None:
+        """MISSION_SET_CURRENT: AUTO flies from ``seq`` (at once when in AUTO), MISSION_CURRENT says so."""
+        fn = getattr(self.ap, "set_mission_current", None)
+        if callable(fn) and fn(seq):
+            self.send_now(M.MAVLINK_MSG_ID_MISSION_CURRENT, None, self.endpoint.now_s if self.endpoint else 0.0)
 
     def _gcs_seen(self, now_s: float) -> None:
         for name in ("gcs_heartbeat", "note_gcs_heartbeat", "gcs_seen"):
