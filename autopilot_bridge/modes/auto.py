@@ -35,8 +35,6 @@ from autopilot_bridge.modes.yaw import AutoYawMode
 
 log = logging.getLogger(__name__)
 
-REACHED_TOL_M = 0.05  # the shaped target "has arrived" (as RTL's legs)
-
 
 class ModeAuto(Mode):
     number = ModeNumber.AUTO
@@ -178,16 +176,6 @@ class ModeAuto(Mode):
         if self.ap.armed and self.ap.land_complete:
             self.ap.disarm_internal("MISSIONEXIT")
 
-    def _at_target(self) -> bool:
-        ap = self.ap
-        pos = ap.pos
-        n, e, u = self._target
-        s = ap.nav
-        shaped = (math.hypot(pos.pos_n - n, pos.pos_e - e) < REACHED_TOL_M and abs(pos.pos_z - u) < REACHED_TOL_M
-                  and math.hypot(pos.vel_des_n, pos.vel_des_e) < REACHED_TOL_M and abs(pos.vel_des_z) < REACHED_TOL_M)
-        radius = max(ap.params["WPNAV_RADIUS"] * 0.01, 0.05)
-        return shaped and math.dist((s.pn, s.pe, s.alt), (n, e, u)) <= radius
-
     # --- run ------------------------------------------------------------------------------------
     def run(self, dt: float) -> None:
         ap = self.ap
@@ -197,14 +185,11 @@ class ModeAuto(Mode):
             if self.takeoff.complete:
                 self._advance()
             return
-        if kind == "rtl":
-            self.rtl.run(dt)
-            if not ap.armed:
-                self._reached(self.current)
-                self._finish()
-            return
-        if kind == "land":
-            self.lander.run(dt)
+        if kind in ("rtl", "land"):  # both end disarmed on the ground: the mission is done
+            if kind == "rtl":
+                self.rtl.run(dt)
+            else:
+                self.lander.run(dt)
             if not ap.armed:
                 self._reached(self.current)
                 self._finish()
@@ -217,7 +202,7 @@ class ModeAuto(Mode):
         ap.pos.input_pos_xyz(n, e, u, dt)
         self.update_pos_controllers(dt)
         self.attitude_from_pos(dt, *ap.auto_yaw.heading(dt))
-        if self._arrived_at is None and self._at_target():
+        if self._arrived_at is None and self.reached_position(self._target):
             self._arrived_at = ap.now
             if kind == "wp_to_land":
                 self._kind = "land"

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -152,6 +154,18 @@ class Mode:
         ap.pos.update_xy(s.pn, s.pe, s.vn, s.ve, ap.att.yaw_t, dt)
         ap.pos.update_z(s.alt, s.climb, s.acc_up, dt, lim.throttle_lower, lim.throttle_upper)
         ap.pos_active_until = ap.now + 0.2
+
+    def reached_position(self, target: tuple[float, float, float], tol: float = 0.05) -> bool:
+        """A leg to ``target`` (n, e, up) is done: the shaped trajectory has arrived and stopped there,
+        and the vehicle is within WPNAV_RADIUS of it (RTL's legs, AUTO's waypoints)."""
+        ap = self.ap
+        pos = ap.pos
+        n, e, u = target
+        s = ap.nav
+        shaped_there = (math.hypot(pos.pos_n - n, pos.pos_e - e) < tol and abs(pos.pos_z - u) < tol
+                        and math.hypot(pos.vel_des_n, pos.vel_des_e) < tol and abs(pos.vel_des_z) < tol)
+        radius = max(ap.params["WPNAV_RADIUS"] * 0.01, 0.05)
+        return shaped_there and math.dist((s.pn, s.pe, s.alt), (n, e, u)) <= radius
 
     def init_pos_controllers(self, *, xy: bool = True, z: bool = True) -> None:
         """Start the position controller from the vehicle state unless it is already running."""

@@ -78,14 +78,7 @@ class ModeRTL(Mode):
         return self.state is RtlState.LAND
 
     def _reached(self) -> bool:
-        ap = self.ap
-        pos = ap.pos
-        n, e, u = self._target
-        s = ap.nav
-        shaped_there = (math.hypot(pos.pos_n - n, pos.pos_e - e) < 0.05 and abs(pos.pos_z - u) < 0.05
-                        and math.hypot(pos.vel_des_n, pos.vel_des_e) < 0.05 and abs(pos.vel_des_z) < 0.05)
-        radius = max(ap.params["WPNAV_RADIUS"] * 0.01, 0.05)
-        return shaped_there and math.dist((s.pn, s.pe, s.alt), (n, e, u)) <= radius
+        return self.reached_position(self._target)
 
     def run(self, dt: float) -> None:
         ap = self.ap
