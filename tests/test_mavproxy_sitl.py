@@ -1,6 +1,6 @@
 """MAVProxy (a real ground station) flies ``chase sitl``: mode guided, arm throttle, takeoff 10,
-velocity 2 0 0, setyaw, observed through its console output, as ArduPilot's autotest drives it
-through a pty (pexpect), waiting for text before each command.
+velocity 2 0 0, setyaw; and a mission: wp load, mode auto. Observed through its console output, as
+ArduPilot's autotest drives it through a pty (pexpect), waiting for text before each command.
 
 MAVProxy's ``--daemon`` reads no console input at all, so the console runs interactively here.
 """
@@ -99,3 +99,62 @@ def test_mavproxy_guided_flight(tmp_path) -> None:
     log_text = (tmp_path / "mavproxy.log").read_text()
     assert "fence breach" not in log_text
     assert re.search(r"AP: Arming motors", log_text)
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(300)
+@pytest.mark.skipif(MAVPROXY is None, reason="mavproxy.py not installed")
+def test_mavproxy_wp_load_and_auto(tmp_path) -> None:
+    from flightsim.geodesy import CMAC, ned_to_geodetic
+
+    inst = free_sitl_instance()
+    lat, lon, _ = ned_to_geodetic(CMAC, 15.0, 0.0, 0.0)
+    (tmp_path / "mission.txt").write_text(
+        "QGC WPL 110\n"
+        f"0\t1\t0\t16\t0\t0\t0\t0\t{CMAC.lat_deg:.7f}\t{CMAC.lon_deg:.7f}\t{CMAC.alt_m:.2f}\t1\n"
+        "1\t0\t3\t22\t0\t0\t0\t0\t0\t0\t8\t1\n"
+        f"2\t0\t3\t16\t0\t0\t0\t0\t{lat:.7f}\t{lon:.7f}\t8\t1\n"
+        "3\t0\t3\t20\t0\t0\t0\t0\t0\t0\t0\t1\n")
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    sitl_log = open(tmp_path / "sitl.log", "wb")
+    sitl = subprocess.Popen([sys.executable, "-m", "chase", "sitl", "-I", str(inst), "--speedup", "3",
+                             "--state-dir", str(tmp_path / "state"), "--no-tlog"],
+                            env=env, stdout=sitl_log, stderr=subprocess.STDOUT, cwd=str(tmp_path))
+    mp_log = open(tmp_path / "mavproxy.log", "w")
+    mp = pexpect.spawn(MAVPROXY, [f"--master=udpin:127.0.0.1:{14550 + 10 * inst}", "--no-state"],
+                       env=dict(os.environ, HOME=str(tmp_path)), encoding="utf-8", timeout=60,
+                       logfile=mp_log, cwd=str(tmp_path))
+    try:
+        mp.expect("online system 1")
+        mp.expect(r"Received (\d+) parameters", timeout=60)
+        mp.sendline("wp load mission.txt")
+        mp.expect(r"Sent all 4 waypoints|Sent all 3 waypoints|Loaded 4 waypoints", timeout=30)
+        mp.sendline("mode guided")
+        mp.expect("GUIDED>")
+        deadline = time.monotonic() + 60
+        while True:
+            mp.sendline("arm throttle")
+            i = mp.expect(["ARMED", "COMPONENT_ARM_DISARM: FAILED", pexpect.TIMEOUT], timeout=5)
+            if i == 0:
+                break
+            assert time.monotonic() < deadline, "never armed"
+            time.sleep(1.0)
+        mp.sendline("mode auto")
+        mp.expect("Mission: 1 Takeoff")
+        mp.expect(r"Reached command #1", timeout=60)
+        mp.expect(r"Reached command #2", timeout=60)
+        mp.expect("Mission: 3 RTL")
+        mp.expect("Reached command #3", timeout=90)  # RTL: home, land, disarm
+        assert sitl.poll() is None
+    finally:
+        mp.terminate(force=True)
+        mp_log.close()
+        sitl.terminate()
+        try:
+            sitl.wait(15)
+        except subprocess.TimeoutExpired:
+            sitl.kill()
+        sitl_log.close()
+    assert sitl.returncode == 0, (tmp_path / "sitl.log").read_text()[-2000:]
+    log_text = (tmp_path / "mavproxy.log").read_text()
+    assert "AUTO>" in log_text and "AP: Disarming motors" in log_text
