@@ -373,3 +373,8 @@ def test_auto_skips_bad_and_unknown_items_and_lands_at_the_end() -> None:
     assert sum("Skipping" in t for t in texts) == 5, texts
     assert "Reached command #2" in texts and "Reached command #9" in texts
     assert np.all(np.isfinite(sim.s.position_ned)) and abs(sim.s.position_ned[0]) < 1.0
+    assert sim.ap.mission_status() == (9, 9, 5, 1)  # seq 9 of 9, COMPLETE, in AUTO
+    # a completed mission starts over from item 1 when AUTO is entered again (AP_Mission::resume)
+    assert sim.ap.request_mode(ModeNumber.GUIDED).accepted and sim.ap.arm().accepted
+    assert sim.ap.request_mode(ModeNumber.AUTO).accepted
+    assert sim.ap.mission_current == 2  # item 1 (NaN takeoff) skipped again, takeoff 2 running

@@ -11,7 +11,8 @@ disarms if it has landed).
 
 Entering AUTO (ModeAuto::init): fails ("init failed") with no items beyond home; armed on the ground,
 the first command must be a takeoff ("Auto: Missing Takeoff Cmd"). Re-entering resumes at the
-current command (MIS_RESTART 0). AUTO cannot be armed in (AUTO_OPTIONS 0).
+current command (MIS_RESTART 0), or at the first once it has completed. AUTO cannot be armed in
+(AUTO_OPTIONS 0).
 Simplifications: straight legs at WPNAV_SPEED (ArduPilot flies S-curves through AC_WPNav and
 blends corners), do-commands run when reached rather than alongside the preceding leg.
 """
@@ -82,7 +83,8 @@ class ModeAuto(Mode):
         ap.apply_pos_config()
         self.init_pos_controllers()
         ap.auto_yaw.set_mode_to_default(int(ap.params["WP_YAW_BEHAVIOR"]))
-        start = self.current if 1 <= self.current < len(self.commands) else 1
+        # AP_Mission::resume: carry on at the current command, but a completed mission starts over
+        start = self.current if 1 <= self.current < len(self.commands) and not self.complete else 1
         self.complete = False
         self._start_from(start)
         return None
