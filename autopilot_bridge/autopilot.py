@@ -498,14 +498,14 @@ class Autopilot:
         n = len(self.mission)
         auto: ModeAuto = self.modes[ModeNumber.AUTO]  # type: ignore[assignment]
         in_auto = self.flightmode is auto
+        # GCS_MAVLINK::mission_state: leaving AUTO stops the mission (NOT_STARTED again); PAUSED is
+        # only DO_PAUSE_CONTINUE's, which this emulator does not implement
         if n <= 1:
             state = 1  # MISSION_STATE_NO_MISSION
         elif auto.complete:
             state = 5  # COMPLETE
         elif in_auto:
             state = 3  # ACTIVE
-        elif auto.current > 0:
-            state = 4  # PAUSED
         else:
             state = 2  # NOT_STARTED
         return self.mission_current, max(n - 1, 0), state, 1 if in_auto else 0
