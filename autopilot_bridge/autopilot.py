@@ -489,6 +489,7 @@ class Autopilot:
         """A new mission (upload or clear). AUTO carries on at the same index, as AP_Mission does."""
         self.mission = list(commands)
         auto: ModeAuto = self.modes[ModeNumber.AUTO]  # type: ignore[assignment]
+        auto.mission_changed()
         if auto.current >= len(self.mission):
             auto.current = 0
             self.mission_current = 0

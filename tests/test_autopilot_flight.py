@@ -378,3 +378,31 @@ def test_auto_skips_bad_and_unknown_items_and_lands_at_the_end() -> None:
     assert sim.ap.request_mode(ModeNumber.GUIDED).accepted and sim.ap.arm().accepted
     assert sim.ap.request_mode(ModeNumber.AUTO).accepted
     assert sim.ap.mission_current == 2  # item 1 (NaN takeoff) skipped again, takeoff 2 running
+
+
+def test_auto_do_jump_repeats_a_leg_then_carries_on() -> None:
+    from autopilot_bridge.mission_items import MissionCommand as C
+    from flightsim.geodesy import CMAC, ned_to_geodetic
+
+    def at(seq: int, north: float) -> C:
+        lat, lon, _ = ned_to_geodetic(CMAC, north, 0.0, 0.0)
+        return C(seq, 16, 3, lat_deg=lat, lon_deg=lon, alt_m=5.0)
+
+    sim = Sim()
+    sim.arm_guided()
+    sim.ap.set_mission([C(0, 16, 0), C(1, 22, 3, alt_m=5.0), at(2, 6.0), at(3, 0.0),
+                        C(4, 177, 0, param1=2, param2=2),  # back to item 2, twice
+                        C(5, 177, 0, param1=5, param2=-1),  # a jump to itself for ever: must not hang
+                        C(6, 21, 3)])
+    assert sim.ap.request_mode(ModeNumber.AUTO).accepted
+    auto = sim.ap.modes[ModeNumber.AUTO]
+    sim.run(120.0, until=lambda: auto.complete)
+    texts = [t for _, t in sim.ap.pop_statustexts()]
+    assert [t for t in texts if "Jump" in t][:2] == ["Mission: 4 Jump 1/2", "Mission: 4 Jump 2/2"]
+    assert texts.count("Reached command #2") == 3 and texts.count("Reached command #3") == 3
+    # the endless self-jump ends the mission (AP_Mission finds no next command): it holds in the air
+    assert "Mission: jump loop without a navigation command" in texts
+    assert "Mission: 6 Land" not in texts
+    sim.run(3.0)
+    assert sim.ap.armed and sim.ap.mode == ModeNumber.AUTO and sim.speed() < 0.3
+    assert sim.s.position_ned[2] == pytest.approx(-5.0, abs=0.5)

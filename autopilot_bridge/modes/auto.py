@@ -3,8 +3,9 @@
 Commands (mission_items.py): NAV_TAKEOFF (22, to the item's altitude), NAV_WAYPOINT (16, then hold
 param1 s), NAV_LOITER_UNLIM (17, fly there and hold), NAV_LOITER_TIME (19, hold param1 s),
 NAV_RETURN_TO_LAUNCH (20, RTL's climb, return, land), NAV_LAND (21, at the item's location if it
-has one, else here), DO_CHANGE_SPEED (178, param2 m/s for the legs that follow); any other command
-is skipped with a warning. Item 0 is home and is never flown. A navigation command is reached when
+has one, else here), DO_CHANGE_SPEED (178, param2 m/s for the legs that follow), DO_JUMP (177, to
+item param1, param2 times, -1 for ever: "Mission: N Jump k/n"); any other command is skipped with
+a warning. Item 0 is home and is never flown. A navigation command is reached when
 the shaped target has arrived and the vehicle is within WPNAV_RADIUS; then "Reached command #N"
 and MISSION_ITEM_REACHED; each command started says "Mission: N <type>". After the last command the vehicle holds where it is, still in AUTO (or
 disarms if it has landed).
@@ -52,6 +53,7 @@ class ModeAuto(Mode):
         self._hold_s = 0.0
         self._arrived_at: float | None = None
         self._speed_xy: float | None = None
+        self._jumps: dict[int, int] = {}  # DO_JUMP seq -> times taken (AP_Mission's jump tracking)
         self.complete = False
 
     # --- configuration --------------------------------------------------------------------------
@@ -85,14 +87,21 @@ class ModeAuto(Mode):
         ap.auto_yaw.set_mode_to_default(int(ap.params["WP_YAW_BEHAVIOR"]))
         # AP_Mission::resume: carry on at the current command, but a completed mission starts over
         start = self.current if 1 <= self.current < len(self.commands) and not self.complete else 1
+        if start == 1:
+            self._jumps.clear()
         self.complete = False
         self._start_from(start)
         return None
 
     def restart(self, seq: int = 1) -> None:
-        """MAV_CMD_MISSION_START / MISSION_SET_CURRENT: fly from ``seq`` on."""
+        """MAV_CMD_MISSION_START / MISSION_SET_CURRENT: fly from ``seq`` on (from 1: jump counts reset)."""
         self.complete = False
+        if seq <= 1:
+            self._jumps.clear()
         self._start_from(max(1, seq))
+
+    def mission_changed(self) -> None:
+        self._jumps.clear()
 
     def is_landing(self) -> bool:
         return self._kind == "land" or (self._kind == "rtl" and self.rtl.is_landing())
@@ -104,8 +113,13 @@ class ModeAuto(Mode):
     def _start_from(self, seq: int) -> None:
         """Run do-commands from ``seq`` until a navigation command starts; past the end: complete."""
         ap = self.ap
-        while seq < len(self.commands):
+        budget = 4 * len(self.commands) + 16  # do-commands only, jumping in a circle: not for ever
+        while seq < len(self.commands) and budget > 0:
+            budget -= 1
             cmd = self.commands[seq]
+            if cmd.command == mi.DO_JUMP:
+                seq = self._jump(cmd)
+                continue
             self.current = seq
             ap.mission_current = seq
             ap.send_text(SEVERITY_INFO, f"Mission: {seq} {cmd.type_name}")
@@ -118,7 +132,20 @@ class ModeAuto(Mode):
             else:
                 ap.send_text(SEVERITY_WARNING, f"Skipping unsupported command #{seq} ({cmd.command})")
             seq += 1
+        if budget <= 0:
+            ap.send_text(SEVERITY_WARNING, "Mission: jump loop without a navigation command")
         self._finish()
+
+    def _jump(self, cmd: mi.MissionCommand) -> int:
+        """AP_Mission's DO_JUMP: the next seq to look at (the target while jumps are left)."""
+        target = int(cmd.param1) if math.isfinite(cmd.param1) else -1
+        times = int(cmd.param2) if math.isfinite(cmd.param2) else 0
+        taken = self._jumps.get(cmd.seq, 0)
+        if 1 <= target < len(self.commands) and (times < 0 or taken < times):
+            self._jumps[cmd.seq] = taken + 1
+            self.ap.send_text(SEVERITY_INFO, f"Mission: {cmd.seq} Jump {taken + 1}/{times}")
+            return target
+        return cmd.seq + 1
 
     def _here(self) -> tuple[float, float, float]:
         s = self.ap.nav
