@@ -19,14 +19,16 @@ NAV_LOITER_TIME = 19
 NAV_RETURN_TO_LAUNCH = 20
 NAV_LAND = 21
 NAV_TAKEOFF = 22
+NAV_SPLINE_WAYPOINT = 82
 DO_JUMP = 177
 DO_CHANGE_SPEED = 178
 NAV_COMMANDS = frozenset({NAV_WAYPOINT, NAV_LOITER_UNLIM, NAV_LOITER_TIME, NAV_RETURN_TO_LAUNCH, NAV_LAND,
-                          NAV_TAKEOFF})
+                          NAV_TAKEOFF, NAV_SPLINE_WAYPOINT})
 SUPPORTED = NAV_COMMANDS | {DO_CHANGE_SPEED, DO_JUMP}
 # Mission_Command::type(): what "Mission: N <type>" says when AP_Mission starts a command
-TYPE_NAMES = {NAV_WAYPOINT: "WP", NAV_LOITER_UNLIM: "LoitUnlim", NAV_LOITER_TIME: "LoitTime",
-              NAV_RETURN_TO_LAUNCH: "RTL", NAV_LAND: "Land", NAV_TAKEOFF: "Takeoff", DO_CHANGE_SPEED: "ChangeSpeed"}
+TYPE_NAMES = {NAV_WAYPOINT: "WP", NAV_SPLINE_WAYPOINT: "SplineWP", NAV_LOITER_UNLIM: "LoitUnlim",
+              NAV_LOITER_TIME: "LoitTime", NAV_RETURN_TO_LAUNCH: "RTL", NAV_LAND: "Land", NAV_TAKEOFF: "Takeoff",
+              DO_CHANGE_SPEED: "ChangeSpeed"}
 
 MAX_ABS_POS_M = 1.0e6  # a location farther than this from the origin is a bad item, not a destination
 

@@ -390,7 +390,9 @@ def test_auto_do_jump_repeats_a_leg_then_carries_on() -> None:
 
     sim = Sim()
     sim.arm_guided()
-    sim.ap.set_mission([C(0, 16, 0), C(1, 22, 3, alt_m=5.0), at(2, 6.0), at(3, 0.0),
+    spline = at(3, 0.0)
+    spline = C(3, 82, 3, lat_deg=spline.lat_deg, lon_deg=spline.lon_deg, alt_m=5.0)  # flown straight
+    sim.ap.set_mission([C(0, 16, 0), C(1, 22, 3, alt_m=5.0), at(2, 6.0), spline,
                         C(4, 177, 0, param1=2, param2=2),  # back to item 2, twice
                         C(5, 177, 0, param1=5, param2=-1),  # a jump to itself for ever: must not hang
                         C(6, 21, 3)])
@@ -400,6 +402,7 @@ def test_auto_do_jump_repeats_a_leg_then_carries_on() -> None:
     texts = [t for _, t in sim.ap.pop_statustexts()]
     assert [t for t in texts if "Jump" in t][:2] == ["Mission: 4 Jump 1/2", "Mission: 4 Jump 2/2"]
     assert texts.count("Reached command #2") == 3 and texts.count("Reached command #3") == 3
+    assert texts.count("Mission: 3 SplineWP") == 3
     # the endless self-jump ends the mission (AP_Mission finds no next command): it holds in the air
     assert "Mission: jump loop without a navigation command" in texts
     assert "Mission: 6 Land" not in texts

@@ -1,14 +1,17 @@
 """AUTO (AC/mode_auto.cpp with AP_Mission): fly the uploaded mission, one command after another.
 
-Commands (mission_items.py): NAV_TAKEOFF (22, to the item's altitude), NAV_WAYPOINT (16, then hold
-param1 s), NAV_LOITER_UNLIM (17, fly there and hold), NAV_LOITER_TIME (19, hold param1 s),
-NAV_RETURN_TO_LAUNCH (20, RTL's climb, return, land), NAV_LAND (21, at the item's location if it
-has one, else here), DO_CHANGE_SPEED (178, param2 m/s for the legs that follow), DO_JUMP (177, to
-item param1, param2 times, -1 for ever: "Mission: N Jump k/n"); any other command is skipped with
-a warning. Item 0 is home and is never flown. A navigation command is reached when
-the shaped target has arrived and the vehicle is within WPNAV_RADIUS; then "Reached command #N"
-and MISSION_ITEM_REACHED; each command started says "Mission: N <type>". After the last command the vehicle holds where it is, still in AUTO (or
-disarms if it has landed).
+Commands (mission_items.py):
+- NAV_TAKEOFF (22): climb to the item's altitude;
+- NAV_WAYPOINT (16), then hold param1 s; NAV_SPLINE_WAYPOINT (82) flies as one, straight;
+- NAV_LOITER_UNLIM (17): fly there and hold; NAV_LOITER_TIME (19): hold param1 s;
+- NAV_RETURN_TO_LAUNCH (20): RTL's climb, return and landing;
+- NAV_LAND (21): at the item's location if it has one, else here;
+- DO_CHANGE_SPEED (178): param2 m/s for the legs that follow;
+- DO_JUMP (177): to item param1, param2 times (-1: for ever), "Mission: N Jump k/n".
+Any other command is skipped with a warning. Item 0 is home and is never flown. Each command
+started says "Mission: N <type>"; a navigation command is reached when the shaped target has
+arrived and the vehicle is within WPNAV_RADIUS, then "Reached command #N" and MISSION_ITEM_REACHED.
+After the last command the vehicle holds where it is, still in AUTO (or disarms if it has landed).
 
 Entering AUTO (ModeAuto::init): fails ("init failed") with no items beyond home; armed on the ground,
 the first command must be a takeoff ("Auto: Missing Takeoff Cmd"). Re-entering resumes at the
@@ -20,7 +23,6 @@ blends corners), do-commands run when reached rather than alongside the precedin
 
 from __future__ import annotations
 
-import logging
 import math
 from dataclasses import replace
 
@@ -34,8 +36,6 @@ from autopilot_bridge.modes.land import LandController
 from autopilot_bridge.modes.rtl import ModeRTL
 from autopilot_bridge.modes.takeoff import AutoTakeoff
 from autopilot_bridge.modes.yaw import AutoYawMode
-
-log = logging.getLogger(__name__)
 
 
 class ModeAuto(Mode):
@@ -183,7 +183,7 @@ class ModeAuto(Mode):
         self._target = (n, e, -d)
         if cmd.command == mi.NAV_LOITER_TIME:
             self._hold_s = max(0.0, float(cmd.param1))
-        elif cmd.command == mi.NAV_WAYPOINT:
+        elif cmd.command in (mi.NAV_WAYPOINT, mi.NAV_SPLINE_WAYPOINT):
             self._hold_s = max(0.0, float(cmd.param1)) if math.isfinite(cmd.param1) else 0.0
         elif cmd.command == mi.NAV_LOITER_UNLIM:
             self._hold_s = math.inf
