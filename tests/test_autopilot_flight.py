@@ -409,3 +409,23 @@ def test_auto_do_jump_repeats_a_leg_then_carries_on() -> None:
     sim.run(3.0)
     assert sim.ap.armed and sim.ap.mode == ModeNumber.AUTO and sim.speed() < 0.3
     assert sim.s.position_ned[2] == pytest.approx(-5.0, abs=0.5)
+
+
+def test_auto_do_change_speed_sets_the_horizontal_or_the_climb_speed() -> None:
+    from autopilot_bridge.mission_items import MissionCommand as C
+    from flightsim.geodesy import CMAC, ned_to_geodetic
+
+    lat, lon, _ = ned_to_geodetic(CMAC, 60.0, 0.0, 0.0)
+    sim = Sim()
+    sim.hover(10.0)
+    sim.ap.set_mission([C(0, 16, 0), C(1, 178, 0, param1=1, param2=3.0), C(2, 178, 0, param1=2, param2=1.0),
+                        C(3, 16, 3, lat_deg=lat, lon_deg=lon, alt_m=10.0),  # 60 m level leg
+                        C(4, 16, 3, lat_deg=lat, lon_deg=lon, alt_m=20.0)])  # then straight up 10 m
+    assert sim.ap.request_mode(ModeNumber.AUTO).accepted
+    top_speed = top_climb = 0.0
+    for _ in range(80):
+        sim.run(0.5)
+        top_speed = max(top_speed, sim.speed())
+        top_climb = max(top_climb, -float(sim.s.velocity_ned[2]))
+    assert 2.7 < top_speed < 3.3  # 3 m/s instead of WPNAV_SPEED 10 m/s
+    assert 0.8 < top_climb < 1.2  # 1 m/s instead of WPNAV_SPEED_UP 2.5 m/s

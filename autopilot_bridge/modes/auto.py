@@ -6,7 +6,8 @@ Commands (mission_items.py):
 - NAV_LOITER_UNLIM (17): fly there and hold; NAV_LOITER_TIME (19): hold param1 s;
 - NAV_RETURN_TO_LAUNCH (20): RTL's climb, return and landing;
 - NAV_LAND (21): at the item's location if it has one, else here;
-- DO_CHANGE_SPEED (178): param2 m/s for the legs that follow;
+- DO_CHANGE_SPEED (178): param2 m/s for the legs that follow (param1 2: climb, 3: descent, else
+  horizontal);
 - DO_JUMP (177): to item param1, param2 times (-1: for ever), "Mission: N Jump k/n".
 Any other command is skipped with a warning. Item 0 is home and is never flown. Each command
 started says "Mission: N <type>"; a navigation command is reached when the shaped target has
@@ -48,20 +49,35 @@ class ModeAuto(Mode):
         self.takeoff = AutoTakeoff(self)
         self.lander = LandController(self)
         self.rtl = ModeRTL(ap)  # NAV_RETURN_TO_LAUNCH flies RTL's stages inside AUTO
-        self._kind = "hold"  # takeoff | wp | land | rtl | hold
+        self._kind = "hold"  # takeoff | wp | wp_to_land | land | rtl | hold
         self._target = (0.0, 0.0, 0.0)  # n, e, up
         self._hold_s = 0.0
         self._arrived_at: float | None = None
-        self._speed_xy: float | None = None
+        self._speed_xy: float | None = None  # DO_CHANGE_SPEED overrides (speed type 2 climb, 3 descent)
+        self._speed_up: float | None = None
+        self._speed_down: float | None = None
         self._jumps: dict[int, int] = {}  # DO_JUMP seq -> times taken (AP_Mission's jump tracking)
         self.complete = False
 
     # --- configuration --------------------------------------------------------------------------
     def pos_config(self, base: PosConfig) -> PosConfig:
-        return replace(base, speed_xy=self._speed_xy) if self._speed_xy is not None else base
+        return replace(base,
+                       speed_xy=self._speed_xy if self._speed_xy is not None else base.speed_xy,
+                       speed_up=self._speed_up if self._speed_up is not None else base.speed_up,
+                       speed_down=self._speed_down if self._speed_down is not None else base.speed_down)
 
     def set_speed_xy(self, speed: float) -> bool:
         self._speed_xy = speed
+        self.ap.apply_pos_config()
+        return True
+
+    def set_speed_up(self, speed: float) -> bool:
+        self._speed_up = speed
+        self.ap.apply_pos_config()
+        return True
+
+    def set_speed_down(self, speed: float) -> bool:
+        self._speed_down = speed
         self.ap.apply_pos_config()
         return True
 
@@ -127,14 +143,25 @@ class ModeAuto(Mode):
                 if self._start_nav(cmd):
                     return
             elif cmd.command == mi.DO_CHANGE_SPEED:
-                if cmd.param2 > 0.0 and math.isfinite(cmd.param2):
-                    self.set_speed_xy(float(cmd.param2))
+                self._change_speed(cmd)
             else:
                 ap.send_text(SEVERITY_WARNING, f"Skipping unsupported command #{seq} ({cmd.command})")
             seq += 1
         if budget <= 0:
             ap.send_text(SEVERITY_WARNING, "Mission: jump loop without a navigation command")
         self._finish()
+
+    def _change_speed(self, cmd: mi.MissionCommand) -> None:
+        """DO_CHANGE_SPEED: param1 the speed type (2 climb, 3 descent, else horizontal), param2 m/s."""
+        speed = float(cmd.param2)
+        if not (math.isfinite(speed) and speed > 0.0):
+            return
+        if cmd.param1 == 2:
+            self.set_speed_up(speed)
+        elif cmd.param1 == 3:
+            self.set_speed_down(speed)
+        else:
+            self.set_speed_xy(speed)
 
     def _jump(self, cmd: mi.MissionCommand) -> int:
         """AP_Mission's DO_JUMP: the next seq to look at (the target while jumps are left)."""
