@@ -25,21 +25,19 @@ blends corners), do-commands run when reached rather than alongside the precedin
 from __future__ import annotations
 
 import math
-from dataclasses import replace
 
 from autopilot_bridge import mission_items as mi
 from autopilot_bridge.arming import SEVERITY_CRITICAL, SEVERITY_INFO, SEVERITY_WARNING
 from autopilot_bridge.control.motors import DesiredSpool
-from autopilot_bridge.control.position import PosConfig
 from autopilot_bridge.modes import ModeNumber
-from autopilot_bridge.modes.base import Mode
+from autopilot_bridge.modes.base import Mode, SpeedOverrides
 from autopilot_bridge.modes.land import LandController
 from autopilot_bridge.modes.rtl import ModeRTL
 from autopilot_bridge.modes.takeoff import AutoTakeoff
 from autopilot_bridge.modes.yaw import AutoYawMode
 
 
-class ModeAuto(Mode):
+class ModeAuto(SpeedOverrides, Mode):
     number = ModeNumber.AUTO
     requires_position = True
 
@@ -53,33 +51,8 @@ class ModeAuto(Mode):
         self._target = (0.0, 0.0, 0.0)  # n, e, up
         self._hold_s = 0.0
         self._arrived_at: float | None = None
-        self._speed_xy: float | None = None  # DO_CHANGE_SPEED overrides (speed type 2 climb, 3 descent)
-        self._speed_up: float | None = None
-        self._speed_down: float | None = None
         self._jumps: dict[int, int] = {}  # DO_JUMP seq -> times taken (AP_Mission's jump tracking)
         self.complete = False
-
-    # --- configuration --------------------------------------------------------------------------
-    def pos_config(self, base: PosConfig) -> PosConfig:
-        return replace(base,
-                       speed_xy=self._speed_xy if self._speed_xy is not None else base.speed_xy,
-                       speed_up=self._speed_up if self._speed_up is not None else base.speed_up,
-                       speed_down=self._speed_down if self._speed_down is not None else base.speed_down)
-
-    def set_speed_xy(self, speed: float) -> bool:
-        self._speed_xy = speed
-        self.ap.apply_pos_config()
-        return True
-
-    def set_speed_up(self, speed: float) -> bool:
-        self._speed_up = speed
-        self.ap.apply_pos_config()
-        return True
-
-    def set_speed_down(self, speed: float) -> bool:
-        self._speed_down = speed
-        self.ap.apply_pos_config()
-        return True
 
     @property
     def commands(self) -> list[mi.MissionCommand]:

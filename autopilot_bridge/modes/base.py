@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import math
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 from autopilot_bridge.control.motors import DesiredSpool, SpoolState
+from autopilot_bridge.control.position import PosConfig
 from autopilot_bridge.modes import MODE_NAMES, NOT_ARMABLE, ModeNumber
 
 if TYPE_CHECKING:
@@ -47,6 +48,40 @@ class NavState:
     @property
     def climb(self) -> float:
         return -self.vd
+
+
+class SpeedOverrides:
+    """DO_CHANGE_SPEED's overrides of WPNAV_SPEED / _UP / _DN, for the modes that take them (GUIDED,
+    AUTO: ``Mode.set_speed_*`` refuse elsewhere). Mix in before ``Mode``."""
+
+    _speed_xy: float | None = None
+    _speed_up: float | None = None
+    _speed_down: float | None = None
+    ap: "Autopilot"
+
+    def clear_speed_overrides(self) -> None:
+        self._speed_xy = self._speed_up = self._speed_down = None
+
+    def pos_config(self, base: PosConfig) -> PosConfig:
+        return replace(base,
+                       speed_xy=self._speed_xy if self._speed_xy is not None else base.speed_xy,
+                       speed_up=self._speed_up if self._speed_up is not None else base.speed_up,
+                       speed_down=self._speed_down if self._speed_down is not None else base.speed_down)
+
+    def set_speed_xy(self, speed: float) -> bool:
+        self._speed_xy = speed
+        self.ap.apply_pos_config()
+        return True
+
+    def set_speed_up(self, speed: float) -> bool:
+        self._speed_up = speed
+        self.ap.apply_pos_config()
+        return True
+
+    def set_speed_down(self, speed: float) -> bool:
+        self._speed_down = speed
+        self.ap.apply_pos_config()
+        return True
 
 
 class Mode:

@@ -21,14 +21,12 @@ they return False (and stop and hold) for non-finite or absurd values.
 from __future__ import annotations
 
 import math
-from dataclasses import replace
 from enum import Enum
 from typing import Sequence
 
 from autopilot_bridge.control.motors import DesiredSpool
-from autopilot_bridge.control.position import PosConfig
 from autopilot_bridge.modes import ModeNumber
-from autopilot_bridge.modes.base import Mode
+from autopilot_bridge.modes.base import Mode, SpeedOverrides
 from autopilot_bridge.modes.guided_angle import AngleTarget, GuidedAngle
 from autopilot_bridge.modes.takeoff import AutoTakeoff
 from autopilot_bridge.modes.yaw import NO_YAW, YawRequest
@@ -59,7 +57,7 @@ def _vec3(v: Sequence[float] | None, limit: float) -> tuple[float, float, float]
     return a, b, c
 
 
-class ModeGuided(Mode):
+class ModeGuided(SpeedOverrides, Mode):
     number = ModeNumber.GUIDED
     requires_position = True
     has_user_takeoff = True
@@ -73,9 +71,6 @@ class ModeGuided(Mode):
         self.vel_target = (0.0, 0.0, 0.0)  # n, e, up
         self.acc_target = (0.0, 0.0, 0.0)
         self.update_time = -math.inf
-        self._speed_xy: float | None = None  # DO_CHANGE_SPEED overrides until re-init
-        self._speed_up: float | None = None
-        self._speed_down: float | None = None
 
     # --- life cycle -----------------------------------------------------------------------------
     def init(self, ignore_checks: bool) -> str | None:
@@ -84,16 +79,9 @@ class ModeGuided(Mode):
         self.update_time = -math.inf
         return None
 
-    def pos_config(self, base: PosConfig) -> PosConfig:
-        """WPNAV speeds/accels (pva_control_start), with any DO_CHANGE_SPEED override."""
-        return replace(base,
-                       speed_xy=self._speed_xy if self._speed_xy is not None else base.speed_xy,
-                       speed_up=self._speed_up if self._speed_up is not None else base.speed_up,
-                       speed_down=self._speed_down if self._speed_down is not None else base.speed_down)
-
     def _pva_start(self) -> None:
         ap = self.ap
-        self._speed_xy = self._speed_up = self._speed_down = None
+        self.clear_speed_overrides()  # DO_CHANGE_SPEED lasts until the next re-init
         ap.apply_pos_config()
         s = ap.nav
         ap.pos.init_xy(s.pn, s.pe, s.vn, s.ve, s.acc_n, s.acc_e, s.roll, s.pitch, s.yaw)
@@ -115,21 +103,6 @@ class ModeGuided(Mode):
 
     def timed_out(self) -> bool:
         return self.ap.now - self.update_time > self.ap.guid_timeout
-
-    def set_speed_xy(self, speed: float) -> bool:
-        self._speed_xy = speed
-        self.ap.apply_pos_config()
-        return True
-
-    def set_speed_up(self, speed: float) -> bool:
-        self._speed_up = speed
-        self.ap.apply_pos_config()
-        return True
-
-    def set_speed_down(self, speed: float) -> bool:
-        self._speed_down = speed
-        self.ap.apply_pos_config()
-        return True
 
     # --- targets (the public API, reached as autopilot.guided) ----------------------------------
     def _accept_yaw(self, yaw: YawRequest | None) -> YawRequest | None:
