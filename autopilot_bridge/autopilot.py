@@ -139,6 +139,7 @@ class Autopilot:
                                   ModeAuto(self))
         }
         self.guided: ModeGuided = self.modes[ModeNumber.GUIDED]  # type: ignore[assignment]
+        self.auto: ModeAuto = self.modes[ModeNumber.AUTO]  # type: ignore[assignment]
         self.flightmode: Mode = self.modes[ModeNumber.STABILIZE]
         self._texts: list[tuple[int, str]] = []
         self._params_dirty = False
@@ -488,22 +489,20 @@ class Autopilot:
     def set_mission(self, commands: list[MissionCommand]) -> None:
         """A new mission (upload or clear). AUTO carries on at the same index, as AP_Mission does."""
         self.mission = list(commands)
-        auto: ModeAuto = self.modes[ModeNumber.AUTO]  # type: ignore[assignment]
-        auto.mission_changed()
-        if auto.current >= len(self.mission):
-            auto.current = 0
+        self.auto.mission_changed()
+        if self.auto.current >= len(self.mission):
+            self.auto.current = 0
             self.mission_current = 0
 
     def mission_status(self) -> tuple[int, int, int, int]:
         """(seq, total, MISSION_STATE, mission_mode) for MISSION_CURRENT (GCS_Common send_mission_current)."""
         n = len(self.mission)
-        auto: ModeAuto = self.modes[ModeNumber.AUTO]  # type: ignore[assignment]
-        in_auto = self.flightmode is auto
+        in_auto = self.flightmode is self.auto
         # GCS_MAVLINK::mission_state: leaving AUTO stops the mission (NOT_STARTED again); PAUSED is
         # only DO_PAUSE_CONTINUE's, which this emulator does not implement
         if n <= 1:
             state = 1  # MISSION_STATE_NO_MISSION
-        elif auto.complete:
+        elif self.auto.complete:
             state = 5  # COMPLETE
         elif in_auto:
             state = 3  # ACTIVE
@@ -513,22 +512,20 @@ class Autopilot:
 
     def set_mission_current(self, seq: int) -> bool:
         """MISSION_SET_CURRENT / DO_SET_MISSION_CURRENT: the next command AUTO flies (1..N-1)."""
-        auto: ModeAuto = self.modes[ModeNumber.AUTO]  # type: ignore[assignment]
         if not 1 <= seq < len(self.mission):
             return False
-        if self.flightmode is auto:
-            auto.restart(seq)
+        if self.flightmode is self.auto:
+            self.auto.restart(seq)
         else:
-            auto.current = self.mission_current = seq
-            auto.complete = False
+            self.auto.current = self.mission_current = seq
+            self.auto.complete = False
         return True
 
     def start_mission(self) -> CommandOutcome:
         """MAV_CMD_MISSION_START: switch to AUTO; a finished mission starts again from item 1."""
-        auto: ModeAuto = self.modes[ModeNumber.AUTO]  # type: ignore[assignment]
         out = self.request_mode(ModeNumber.AUTO)
-        if out.result == 0 and auto.complete:
-            auto.restart(1)
+        if out.result == 0 and self.auto.complete:
+            self.auto.restart(1)
         return out
 
     def in_guided_nogps(self) -> bool:

@@ -397,7 +397,7 @@ def test_auto_do_jump_repeats_a_leg_then_carries_on() -> None:
                         C(5, 177, 0, param1=5, param2=-1),  # a jump to itself for ever: must not hang
                         C(6, 21, 3)])
     assert sim.ap.request_mode(ModeNumber.AUTO).accepted
-    auto = sim.ap.modes[ModeNumber.AUTO]
+    auto = sim.ap.auto
     sim.run(120.0, until=lambda: auto.complete)
     texts = [t for _, t in sim.ap.pop_statustexts()]
     assert [t for t in texts if "Jump" in t][:2] == ["Mission: 4 Jump 1/2", "Mission: 4 Jump 2/2"]

@@ -13,6 +13,7 @@ import pytest
 
 os.environ["MAVLINK20"] = "1"
 from autopilot_bridge.mavlink.dialect import mavlink  # noqa: E402
+from autopilot_bridge.mavlink.view import euler_to_quaternion  # noqa: E402
 from test_sitl_guided import GUIDED, arm_when_ready, last, of, speed, takeoff, want  # noqa: E402
 
 M = mavlink
@@ -22,11 +23,7 @@ RATES_ONLY = 0x80  # attitude ignored: body rates and the thrust
 
 
 def quat(roll: float, pitch: float, yaw: float) -> list[float]:
-    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
-    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    return [cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
-            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy]
+    return euler_to_quaternion((roll, pitch, yaw))
 
 
 def send(h, seconds: float, mask: int, q=(1.0, 0.0, 0.0, 0.0), rates=(0.0, 0.0, 0.0), thrust: float = 0.5):

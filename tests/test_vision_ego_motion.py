@@ -12,7 +12,7 @@ from agent.frames import FrameReceiver
 from agent.vision.box_filter import BoxFilter
 from agent.vision.ego_motion import EgoMotionConfig, PixelWarp, matrix_from_euler, matrix_from_quaternion
 from agent.vision.types import Detection
-from autopilot_bridge.mavlink.camera import _quaternion
+from autopilot_bridge.mavlink.view import euler_to_quaternion as _quaternion
 from flightsim.render.camera import CameraConfig, camera_pose, project_gl
 from flightsim.state import Pose
 

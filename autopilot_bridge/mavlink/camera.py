@@ -29,6 +29,7 @@ import numpy as np
 
 from autopilot_bridge.mavlink.component import Component
 from autopilot_bridge.mavlink.dialect import MAVLinkMessage, mavlink
+from autopilot_bridge.mavlink.view import euler_to_quaternion
 from autopilot_bridge.tracker_model import TrackerModel, track
 from flightsim.render.camera import CameraConfig
 from flightsim.render.intruder import hull_points, mesh_edges, quad_soup
@@ -254,7 +255,7 @@ class CameraComponent(Component):
         encoded: dict[int, bytes] = {}
         captured = mavlink.MAVLink_camera_image_captured_message(
             self._time_boot_ms(now_s), 0, 1, 0, 0, 0, int(-chaser.position_ned[2] * 1000),
-            _quaternion(chaser.euler), self.image_index, 1, b"")
+            euler_to_quaternion(chaser.euler), self.image_index, 1, b"")
         for link, quality in list(self._subscribers.values()):
             data = encoded.get(quality)
             if data is None:
@@ -283,13 +284,6 @@ def _next_due(due: float, interval: float, now_s: float) -> float:
 def _padded(text: str, n: int) -> list[int]:
     raw = text.encode("ascii", "replace")[:n]
     return list(raw.ljust(n, b"\0"))
-
-
-def _quaternion(euler: tuple[float, float, float]) -> list[float]:
-    r, p, y = (v / 2 for v in euler)
-    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
-    return [cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
-            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy]
 
 
 # --- the `chase sitl` plugin ---------------------------------------------------------------------

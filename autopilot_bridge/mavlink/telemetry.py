@@ -15,7 +15,7 @@ from typing import Callable
 import numpy as np
 
 from autopilot_bridge.mavlink.dialect import (FLIGHT_SW_VERSION, FW_GIT_HASH, MAVLinkMessage, mavlink)
-from autopilot_bridge.mavlink.view import VehicleView, wrap_2pi
+from autopilot_bridge.mavlink.view import VehicleView, euler_to_quaternion, wrap_2pi
 
 M = mavlink
 UINT16_MAX = 65535
@@ -95,13 +95,8 @@ def attitude_target(v: VehicleView, now: float, c: Context) -> MAVLinkMessage | 
     t = v.attitude_target()
     if t is None:
         return None
-    (roll, pitch, yaw), (p, q, r), thrust = t
-    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
-    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    quat = [cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
-            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy]
-    return M.MAVLink_attitude_target_message(v.boot_ms(now), 0, quat, p, q, r, thrust)
+    euler, (p, q, r), thrust = t
+    return M.MAVLink_attitude_target_message(v.boot_ms(now), 0, euler_to_quaternion(euler), p, q, r, thrust)
 
 
 def local_position_ned(v: VehicleView, now: float, c: Context) -> MAVLinkMessage | None:

@@ -204,6 +204,14 @@ class VehicleView:
         return alt - home.alt_m
 
 
+def euler_to_quaternion(euler: tuple[float, float, float]) -> list[float]:
+    """(roll, pitch, yaw) rad -> [w, x, y, z] body->NED, as MAVLink's attitude quaternions carry it."""
+    r, p, y = (v / 2 for v in euler)
+    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
+    return [cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy]
+
+
 def wrap_2pi(a: float) -> float:
     a = math.fmod(a, 2.0 * math.pi)
     return a + 2.0 * math.pi if a < 0 else a

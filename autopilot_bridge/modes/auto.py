@@ -28,7 +28,6 @@ import math
 
 from autopilot_bridge import mission_items as mi
 from autopilot_bridge.arming import SEVERITY_CRITICAL, SEVERITY_INFO, SEVERITY_WARNING
-from autopilot_bridge.control.motors import DesiredSpool
 from autopilot_bridge.modes import ModeNumber
 from autopilot_bridge.modes.base import Mode, SpeedOverrides
 from autopilot_bridge.modes.land import LandController
@@ -226,11 +225,7 @@ class ModeAuto(SpeedOverrides, Mode):
         if kind == "hold" or self.is_disarmed_or_landed():
             self.run_hold(dt)
             return
-        ap.motors.desired = DesiredSpool.THROTTLE_UNLIMITED
-        n, e, u = self._target
-        ap.pos.input_pos_xyz(n, e, u, dt)
-        self.update_pos_controllers(dt)
-        self.attitude_from_pos(dt, *ap.auto_yaw.heading(dt))
+        self.fly_to(self._target, dt)
         if self._arrived_at is None and self.reached_position(self._target):
             self._arrived_at = ap.now
             if kind == "wp_to_land":

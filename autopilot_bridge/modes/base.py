@@ -190,6 +190,15 @@ class Mode:
         ap.pos.update_z(s.alt, s.climb, s.acc_up, dt, lim.throttle_lower, lim.throttle_upper)
         ap.pos_active_until = ap.now + 0.2
 
+    def fly_to(self, target: tuple[float, float, float], dt: float) -> None:
+        """One tick of a straight leg to ``target`` (n, e, up) at the position controller's limits,
+        heading from auto-yaw (RTL's legs, AUTO's waypoints)."""
+        ap = self.ap
+        ap.motors.desired = DesiredSpool.THROTTLE_UNLIMITED
+        ap.pos.input_pos_xyz(*target, dt)
+        self.update_pos_controllers(dt)
+        self.attitude_from_pos(dt, *ap.auto_yaw.heading(dt))
+
     def reached_position(self, target: tuple[float, float, float], tol: float = 0.05) -> bool:
         """A leg to ``target`` (n, e, up) is done: the shaped trajectory has arrived and stopped there,
         and the vehicle is within WPNAV_RADIUS of it (RTL's legs, AUTO's waypoints)."""

@@ -13,7 +13,6 @@ import math
 from dataclasses import replace
 from enum import Enum
 
-from autopilot_bridge.control.motors import DesiredSpool
 from autopilot_bridge.control.position import PosConfig
 from autopilot_bridge.modes import ModeNumber
 from autopilot_bridge.modes.base import Mode
@@ -89,11 +88,7 @@ class ModeRTL(Mode):
         if self.is_disarmed_or_landed():
             self.make_safe_ground_handling(dt)
             return
-        ap.motors.desired = DesiredSpool.THROTTLE_UNLIMITED
-        n, e, u = self._target
-        ap.pos.input_pos_xyz(n, e, u, dt)
-        self.update_pos_controllers(dt)
-        self.attitude_from_pos(dt, *ap.auto_yaw.heading(dt))
+        self.fly_to(self._target, dt)
         if st is RtlState.INITIAL_CLIMB and self._reached():
             hn, he, _ = ap.home_ned
             self._target = (hn, he, self._return_alt)
