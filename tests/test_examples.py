@@ -3,36 +3,22 @@ would run them against a SITL: each a subprocess over real UDP, checked by its e
 
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 
-from conftest import free_sitl_instance
+from sitl_helpers import sitl
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def _fly(example: str, tmp_path: Path) -> str:
-    inst = free_sitl_instance()
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
-    log = open(tmp_path / "sitl.log", "wb")
-    sitl = subprocess.Popen([sys.executable, "-m", "chase", "sitl", "-I", str(inst), "--speedup", "4",
-                             "--state-dir", str(tmp_path / "state"), "--no-tlog"],
-                            env=env, stdout=log, stderr=subprocess.STDOUT, cwd=str(tmp_path))
-    try:
-        out = subprocess.run([sys.executable, str(ROOT / "examples" / example), "--connect",
-                              f"udpin:127.0.0.1:{14550 + 10 * inst}"], env=env, capture_output=True, text=True,
-                             timeout=240)
-    finally:
-        sitl.terminate()
-        try:
-            sitl.wait(15)
-        except subprocess.TimeoutExpired:
-            sitl.kill()
-        log.close()
+    with sitl(tmp_path, lockstep=False, extra=["--speedup", "4"]) as proc:
+        out = subprocess.run([sys.executable, str(ROOT / "examples" / example), "--connect", proc.url],
+                             capture_output=True, text=True, timeout=240)
+        proc.check_alive()
     assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
     return out.stdout
 

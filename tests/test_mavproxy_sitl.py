@@ -7,6 +7,7 @@ MAVProxy's ``--daemon`` reads no console input at all, so the console runs inter
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 import shutil
@@ -30,21 +31,52 @@ def _status(mp, msg: str, field: str, timeout: float = 5.0) -> float | None:
     return float(mp.match.group(1)) if i == 0 else None
 
 
-@pytest.mark.slow
-@pytest.mark.timeout(300)
-@pytest.mark.skipif(MAVPROXY is None, reason="mavproxy.py not installed")
-def test_mavproxy_guided_flight(tmp_path) -> None:
+@contextlib.contextmanager
+def _sitl_and_mavproxy(tmp_path: Path, *sitl_args: str):
+    """A free-running ``chase sitl`` and an interactive MAVProxy on it; both ended on exit, and the
+    SITL must have exited cleanly (code 0). Yields the pexpect child."""
     inst = free_sitl_instance()
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     sitl_log = open(tmp_path / "sitl.log", "wb")
-    sitl = subprocess.Popen([sys.executable, "-m", "chase", "sitl", "-I", str(inst), "--speedup", "2",
-                             "--state-dir", str(tmp_path / "state"), "--tlog", str(tmp_path / "sitl.tlog")],
+    sitl = subprocess.Popen([sys.executable, "-m", "chase", "sitl", "-I", str(inst), *sitl_args,
+                             "--state-dir", str(tmp_path / "state")],
                             env=env, stdout=sitl_log, stderr=subprocess.STDOUT, cwd=str(tmp_path))
     mp_log = open(tmp_path / "mavproxy.log", "w")
     mp = pexpect.spawn(MAVPROXY, [f"--master=udpin:127.0.0.1:{14550 + 10 * inst}", "--no-state"],
                        env=dict(os.environ, HOME=str(tmp_path)), encoding="utf-8", timeout=60,
                        logfile=mp_log, cwd=str(tmp_path))
     try:
+        yield mp
+        assert sitl.poll() is None
+    finally:
+        mp.terminate(force=True)
+        mp_log.close()
+        sitl.terminate()
+        try:
+            sitl.wait(15)
+        except subprocess.TimeoutExpired:
+            sitl.kill()
+        sitl_log.close()
+    assert sitl.returncode == 0, (tmp_path / "sitl.log").read_text()[-2000:]
+
+
+def _arm(mp) -> None:
+    """Arming is refused while the estimator settles ("PreArm:"/"Arm:" texts), then accepted."""
+    deadline = time.monotonic() + 60
+    while True:
+        mp.sendline("arm throttle")
+        i = mp.expect(["ARMED", "COMPONENT_ARM_DISARM: FAILED", pexpect.TIMEOUT], timeout=5)
+        if i == 0:
+            return
+        assert time.monotonic() < deadline, "never armed"
+        time.sleep(1.0)
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(300)
+@pytest.mark.skipif(MAVPROXY is None, reason="mavproxy.py not installed")
+def test_mavproxy_guided_flight(tmp_path) -> None:
+    with _sitl_and_mavproxy(tmp_path, "--speedup", "2", "--tlog", str(tmp_path / "sitl.tlog")) as mp:
         mp.expect("Detected vehicle 1:1")
         mp.expect("online system 1")
         # MAVProxy first asks MAVFTP for @PARAM/param.pck; the NAK makes it fall back to the list.
@@ -53,15 +85,7 @@ def test_mavproxy_guided_flight(tmp_path) -> None:
         mp.sendline("mode guided")
         mp.expect("Got COMMAND_ACK: DO_SET_MODE: ACCEPTED")
         mp.expect("GUIDED>")
-        # Arming is refused while the estimator settles ("PreArm:"/"Arm:" texts), then accepted.
-        deadline = time.monotonic() + 60
-        while True:
-            mp.sendline("arm throttle")
-            i = mp.expect(["ARMED", "COMPONENT_ARM_DISARM: FAILED", pexpect.TIMEOUT], timeout=5)
-            if i == 0:
-                break
-            assert time.monotonic() < deadline, "never armed"
-            time.sleep(1.0)
+        _arm(mp)
         mp.sendline("takeoff 10")
         mp.expect("Got COMMAND_ACK: NAV_TAKEOFF: ACCEPTED")
         deadline = time.monotonic() + 40
@@ -85,17 +109,6 @@ def test_mavproxy_guided_flight(tmp_path) -> None:
         mp.sendline("mode land")
         mp.expect("Got COMMAND_ACK: DO_SET_MODE: ACCEPTED")
         mp.expect("LAND>")
-        assert sitl.poll() is None
-    finally:
-        mp.terminate(force=True)
-        mp_log.close()
-        sitl.terminate()
-        try:
-            sitl.wait(15)
-        except subprocess.TimeoutExpired:
-            sitl.kill()
-        sitl_log.close()
-    assert sitl.returncode == 0, (tmp_path / "sitl.log").read_text()[-2000:]
     log_text = (tmp_path / "mavproxy.log").read_text()
     assert "fence breach" not in log_text
     assert re.search(r"AP: Arming motors", log_text)
@@ -107,7 +120,6 @@ def test_mavproxy_guided_flight(tmp_path) -> None:
 def test_mavproxy_wp_load_and_auto(tmp_path) -> None:
     from flightsim.geodesy import CMAC, ned_to_geodetic
 
-    inst = free_sitl_instance()
     lat, lon, _ = ned_to_geodetic(CMAC, 15.0, 0.0, 0.0)
     (tmp_path / "mission.txt").write_text(
         "QGC WPL 110\n"
@@ -115,46 +127,19 @@ def test_mavproxy_wp_load_and_auto(tmp_path) -> None:
         "1\t0\t3\t22\t0\t0\t0\t0\t0\t0\t8\t1\n"
         f"2\t0\t3\t16\t0\t0\t0\t0\t{lat:.7f}\t{lon:.7f}\t8\t1\n"
         "3\t0\t3\t20\t0\t0\t0\t0\t0\t0\t0\t1\n")
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
-    sitl_log = open(tmp_path / "sitl.log", "wb")
-    sitl = subprocess.Popen([sys.executable, "-m", "chase", "sitl", "-I", str(inst), "--speedup", "3",
-                             "--state-dir", str(tmp_path / "state"), "--no-tlog"],
-                            env=env, stdout=sitl_log, stderr=subprocess.STDOUT, cwd=str(tmp_path))
-    mp_log = open(tmp_path / "mavproxy.log", "w")
-    mp = pexpect.spawn(MAVPROXY, [f"--master=udpin:127.0.0.1:{14550 + 10 * inst}", "--no-state"],
-                       env=dict(os.environ, HOME=str(tmp_path)), encoding="utf-8", timeout=60,
-                       logfile=mp_log, cwd=str(tmp_path))
-    try:
+    with _sitl_and_mavproxy(tmp_path, "--speedup", "3", "--no-tlog") as mp:
         mp.expect("online system 1")
         mp.expect(r"Received (\d+) parameters", timeout=60)
         mp.sendline("wp load mission.txt")
         mp.expect(r"Sent all 4 waypoints|Sent all 3 waypoints|Loaded 4 waypoints", timeout=30)
         mp.sendline("mode guided")
         mp.expect("GUIDED>")
-        deadline = time.monotonic() + 60
-        while True:
-            mp.sendline("arm throttle")
-            i = mp.expect(["ARMED", "COMPONENT_ARM_DISARM: FAILED", pexpect.TIMEOUT], timeout=5)
-            if i == 0:
-                break
-            assert time.monotonic() < deadline, "never armed"
-            time.sleep(1.0)
+        _arm(mp)
         mp.sendline("mode auto")
         mp.expect("Mission: 1 Takeoff")
         mp.expect(r"Reached command #1", timeout=60)
         mp.expect(r"Reached command #2", timeout=60)
         mp.expect("Mission: 3 RTL")
         mp.expect("Reached command #3", timeout=90)  # RTL: home, land, disarm
-        assert sitl.poll() is None
-    finally:
-        mp.terminate(force=True)
-        mp_log.close()
-        sitl.terminate()
-        try:
-            sitl.wait(15)
-        except subprocess.TimeoutExpired:
-            sitl.kill()
-        sitl_log.close()
-    assert sitl.returncode == 0, (tmp_path / "sitl.log").read_text()[-2000:]
     log_text = (tmp_path / "mavproxy.log").read_text()
     assert "AUTO>" in log_text and "AP: Disarming motors" in log_text
