@@ -23,7 +23,7 @@ import logging
 import math
 from typing import Any, Protocol
 
-from agent.frames import CAMERA_COMPID, Frame, FrameReceiver
+from agent.frames import CAMERA_COMPID, DEFAULT_JPEG_QUALITY, Frame, FrameReceiver
 from agent.observation import Box, normalise_box
 from agent.tracker import TrackerReader
 # numpy only: tracker mode stays free of torch and the detector
@@ -105,11 +105,26 @@ class TrackerSource:
             pass
 
 
+# The box filter's pixel constants (gate floor, noise) were tuned on 320 px wide frames: it works
+# in pixels of a frame that wide whatever the camera sends, so a 640x480 camera tracks the same way.
+FILTER_WIDTH_PX = 320.0
+
+
+def filter_scale(frame: Frame) -> float:
+    return FILTER_WIDTH_PX / frame.width
+
+
+def scaled_detection(detection: Any, scale: float) -> Any:
+    if scale == 1.0:
+        return detection
+    return type(detection)(tuple(v * scale for v in detection.box_px), detection.score)
+
+
 class VisionSource:
     """Frames over MAVLink -> detector -> BoxFilter. ``detector`` has ``detect(rgb) -> [Detection]``."""
 
     def __init__(self, detector: Any, *, camera_sysid: int = 1, camera_compid: int = CAMERA_COMPID,
-                 jpg_quality: int = 75, max_age_steps: int = 1, box_filter: Any = None,
+                 jpg_quality: int = DEFAULT_JPEG_QUALITY, max_age_steps: int = 1, box_filter: Any = None,
                  zoom: Any = None, ego_motion: EgoMotionConfig | None = EgoMotionConfig()) -> None:
         from agent.vision.box_filter import BoxFilter  # vision pieces only when frames are used
 
@@ -156,8 +171,9 @@ class VisionSource:
         if rotation is None and self._attitude is not None and all(map(math.isfinite, self._attitude)):
             rotation = matrix_from_euler(*self._attitude)
         if rotation is not None and self._last_rotation is not None and self.filter.active:
-            self.filter.apply_warp(PixelWarp(self._last_rotation, rotation, frame.width, frame.height,
-                                             self.ego_motion))
+            scale = filter_scale(frame)
+            self.filter.apply_warp(PixelWarp(self._last_rotation, rotation, frame.width * scale,
+                                             frame.height * scale, self.ego_motion))
             self.warps_applied += 1
         self._last_rotation = rotation
 
@@ -174,20 +190,22 @@ class VisionSource:
         self.last_frame = frame
         if self.ego_motion is not None:
             self._compensate_ego_motion(frame)
+        scale = filter_scale(frame)
         self.last_detections = self.detector.detect(frame.image)
         if self.zoom is not None:
             from agent.vision.roi_zoom import merge, wants_zoom, zoom_detect
 
             predicted = self.filter.predicted_box(float(gap))
             if wants_zoom(predicted, self.zoom):
-                centre = ((predicted[0] + predicted[2]) / 2, (predicted[1] + predicted[3]) / 2)
+                centre = ((predicted[0] + predicted[2]) / 2 / scale, (predicted[1] + predicted[3]) / 2 / scale)
                 zoomed = zoom_detect(self.detector, frame.image, centre, self.zoom)
                 self.last_detections = merge(self.last_detections, zoomed, self.zoom.merge_iou)
                 self.zoomed_passes += 1
-        filtered = self.filter.update(self.last_detections, dt=float(gap))
+        filtered = self.filter.update([scaled_detection(d, scale) for d in self.last_detections], dt=float(gap))
         self.frames_processed += 1
         self._age = 0
-        self._box = None if filtered is None else normalise_box(filtered.box_px, frame.width, frame.height)
+        self._box = (None if filtered is None
+                     else normalise_box(filtered.box_px, frame.width * scale, frame.height * scale))
         return self._box
 
     def seen_anything(self) -> bool:

@@ -17,6 +17,7 @@ from agent.action import ActionScale, AltitudeFloor, min_altitude_arg
 from agent.env import ChaseEnv, EnvConfig
 from agent.reward import RewardConfig
 from agent.sitl_process import PAPER_MISSION, SitlOptions, SitlProcess
+from agent.vision_args import add_vision_arguments
 
 log = logging.getLogger(__name__)
 
@@ -37,6 +38,7 @@ def add_env_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--source", choices=("tracker", "vision"), default="tracker",
                    help="observation source: the camera's onboard tracker, or frames + detector")
     g.add_argument("--detector", default=None, help="vision: detector weights (default: the shipped one)")
+    add_vision_arguments(g)
     g.add_argument("--roi-zoom", type=float, default=0.0, metavar="FACTOR",
                    help="vision: also run the detector on the region around a small tracked box, zoomed "
                         "FACTOR times, e.g. 2 (default 0: the full frame only; see agent/vision/roi_zoom.py)")
@@ -57,6 +59,8 @@ def env_config_from_args(args: argparse.Namespace, url: str) -> EnvConfig:
         sysid=args.sysid,
         source=args.source,
         detector_weights=args.detector,
+        detector_input=args.detector_input,
+        jpg_quality=args.jpeg_quality,
         roi_zoom=args.roi_zoom,
         ego_motion=not args.no_ego_motion,
         control_period_s=args.control_period,

@@ -30,7 +30,8 @@ import numpy as np
 from agent import mavlink_numbers as wc
 from agent.action import ACTION_DIM, ActionScale, AltitudeFloor, clip_action, scale_action
 from agent.boxsource import BoxSource, TrackerSource, VisionSource
-from agent.kinematics import in_camera_view
+from agent.frames import DEFAULT_JPEG_QUALITY
+from agent.kinematics import image_position, in_camera_view
 from agent.observation import HISTORY, STEP_SIZE, ObservationBuilder, observation_bounds
 from agent.reward import EpisodeRewards, RewardConfig, align_error
 from agent.vehicle import MavlinkVehicle, Telemetry, VehicleConfig, VehicleError, VehicleTimeout
@@ -55,8 +56,9 @@ class EnvConfig:
     reward: RewardConfig = field(default_factory=RewardConfig)
     telemetry_hz: float | None = None  # None: one report per control period
     tracker_hz: float = 15.0
-    jpg_quality: int = 75
+    jpg_quality: int = DEFAULT_JPEG_QUALITY  # vision: asked of the camera; the training frames' own
     detector_weights: str | None = None  # vision: None = the shipped detector
+    detector_input: tuple[int, int] | None = None  # vision: detector input WxH (None: the model's, 320x240)
     roi_zoom: float = 0.0  # vision: zoom of a second detector pass around a small tracked box (0: none)
     ego_motion: bool = True  # vision: turn the box filter's track by the camera's rotation between frames
     camera_sysid: int = wc.CHASER_SYSID
@@ -105,7 +107,7 @@ def make_source(cfg: EnvConfig, detector: Any = None) -> BoxSource:
     if detector is None:
         from agent.vision.cnn_detector import CnnDetector
 
-        detector = CnnDetector(cfg.detector_weights)
+        detector = CnnDetector(cfg.detector_weights, input_size=cfg.detector_input)
     return VisionSource(detector, camera_sysid=cfg.camera_sysid, camera_compid=cfg.camera_compid,
                         jpg_quality=cfg.jpg_quality, max_age_steps=cfg.max_box_age_steps,
                         zoom=zoom_from_factor(cfg.roi_zoom),
@@ -271,6 +273,14 @@ class ChaseEnv(gym.Env):
         return in_camera_view(rel, t.attitude, hfov_rad=math.radians(cfg.camera_hfov_deg), aspect=cfg.camera_aspect,
                               max_range_m=cfg.true_view_range_m)
 
+    def true_image_position(self, rel: np.ndarray | None) -> tuple[float, float] | None:
+        """Ground truth: the intruder's centre in the image, normalised (``kinematics.image_position``)."""
+        t = self.vehicle.telemetry
+        if rel is None or t is None or t.attitude is None:
+            return None
+        cfg = self.config
+        return image_position(rel, t.attitude, hfov_rad=math.radians(cfg.camera_hfov_deg), aspect=cfg.camera_aspect)
+
     def _info(self, box: Any, rel: np.ndarray | None, outcome: Any) -> dict[str, Any]:
         v = self.vehicle
         t, it = v.telemetry, v.intruder
@@ -280,6 +290,7 @@ class ChaseEnv(gym.Env):
             "box": box,
             "in_view": box is not None,
             "truly_in_view": self.truly_in_view(rel),
+            "true_centre": self.true_image_position(rel),
             "centring_error": None if box is None else align_error(box),
             "distance_m": _norm(rel),
             "chaser_position_ned": None if t is None or t.position_ned is None else t.position_ned.copy(),

@@ -125,6 +125,17 @@ class EpisodeResult:
                 "true_in_view_fraction": self.true_in_view_fraction, "tracked_truth": self.tracked_truth}
 
 
+def _box_columns(box: Any, true_centre: tuple[float, float] | None) -> dict[str, float | None]:
+    """The step log's box_cx, box_cy, box_w (the policy's box) and true_cx, true_cy (the truth)."""
+    out: dict[str, float | None] = dict.fromkeys(("box_cx", "box_cy", "box_w", "true_cx", "true_cy"))
+    if box is not None:
+        x0, y0, x1, y1 = box
+        out.update(box_cx=(x0 + x1) / 2, box_cy=(y0 + y1) / 2, box_w=x1 - x0)
+    if true_centre is not None:
+        out.update(true_cx=true_centre[0], true_cy=true_centre[1])
+    return out
+
+
 def run_episode(env: Any, policy: Any, sim_seed: int, *, episode: int = 0, step_log: CsvLogger | None = None,
                 value_fn: Any = None, on_step: Any = None) -> EpisodeResult:
     """Fly ``policy`` greedily for one episode; ``value_fn(obs, act, rewards, bootstrap)`` for the value error.
@@ -169,6 +180,7 @@ def run_episode(env: Any, policy: Any, sim_seed: int, *, episode: int = 0, step_
                 "in_view": info["in_view"], "align": info["align"], "track": info["track"],
                 "penalty": info["penalty"], "reward": reward, "distance_m": info["distance_m"],
                 "true_in_view": None if info.get("truly_in_view") is None else int(info["truly_in_view"]),
+                **_box_columns(info.get("box"), info.get("true_centre")),
             })
     res.lost = bool(info.get("lost"))
     res.failure = info.get("failure")

@@ -28,6 +28,7 @@ from agent.action import ActionScale, AltitudeFloor, min_altitude_arg, scale_act
 from agent.boxsource import TrackerSource, VisionSource
 from agent.observation import ObservationBuilder
 from agent.vehicle import MavlinkVehicle, VehicleConfig, VehicleError, VehicleTimeout, mode_name
+from agent.vision_args import add_vision_arguments
 
 log = logging.getLogger(__name__)
 
@@ -50,6 +51,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="a cooperative intruder's sysid, for logging the true distance only")
     parser.add_argument("--source", choices=("tracker", "vision"), default="tracker")
     parser.add_argument("--detector", default=None, help="vision: detector weights")
+    add_vision_arguments(parser)
     parser.add_argument("--roi-zoom", type=float, default=0.0, metavar="FACTOR",
                         help="vision: zoom of a second detector pass around a small tracked box, e.g. 2 "
                              "(default 0: none)")
@@ -155,12 +157,12 @@ def run(args: argparse.Namespace) -> int:
             try:
                 zoom = zoom_from_factor(args.roi_zoom)
                 ego = None if args.no_ego_motion else EgoMotionConfig(args.camera_hfov, args.camera_mount_pitch)
-                detector = CnnDetector(args.detector)
+                detector = CnnDetector(args.detector, input_size=args.detector_input)
             except (FileNotFoundError, ValueError) as exc:
                 log.error("refusing to fly with --source vision: %s", exc)
                 return EXIT_REFUSED
             source = VisionSource(detector, camera_sysid=camera_sysid or 1, camera_compid=args.camera_compid,
-                                  zoom=zoom, ego_motion=ego)
+                                  jpg_quality=args.jpeg_quality, zoom=zoom, ego_motion=ego)
         try:
             if camera_sysid is None and args.sysid is not None:
                 _retarget_camera(source, args.sysid)

@@ -97,6 +97,11 @@ class _Pending:
     captured: Any = None  # a CAMERA_IMAGE_CAPTURED seen since this frame's handshake
 
 
+# The quality `chase dataset` writes its training frames at: asking for less (75, the old default)
+# cost the shipped detector 4 points of chase-view recall (MODEL_CARD, "JPEG quality").
+DEFAULT_JPEG_QUALITY = 90
+
+
 class FrameReceiver:
     """Reassembles image-transmission-protocol frames from MAVLink messages fed to ``handle``.
 
@@ -109,7 +114,7 @@ class FrameReceiver:
         camera_sysid: int | None = 1,
         camera_compid: int | None = CAMERA_COMPID,
         *,
-        jpg_quality: int = 75,
+        jpg_quality: int = DEFAULT_JPEG_QUALITY,
         max_bytes: int = 4 * 1024 * 1024,
         max_pixels: int = 4096 * 4096,
         queue_len: int = 8,

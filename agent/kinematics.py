@@ -63,3 +63,17 @@ def in_camera_view(rel_ned: np.ndarray, attitude: np.ndarray | tuple[float, floa
     outside_h = (abs(right) * math.cos(half_h) - forward * math.sin(half_h))
     outside_v = (abs(down) * math.cos(half_v) - forward * math.sin(half_v))
     return bool(outside_h <= radius_m and outside_v <= radius_m)
+
+
+def image_position(rel_ned: np.ndarray, attitude: np.ndarray | tuple[float, float, float], *,
+                   hfov_rad: float = math.radians(90.0), aspect: float = 4.0 / 3.0,
+                   min_forward_m: float = 0.1) -> tuple[float, float] | None:
+    """Where the intruder's centre at ``rel_ned`` falls in the image of the body-fixed forward
+    camera (pinhole): (u, v) normalised like the boxes, 0..1 inside the frame and beyond it outside;
+    None behind the camera. Ground truth for the logs (is the policy's box on the intruder?)."""
+    forward, right, down = ned_to_body_frd(rel_ned, *attitude)
+    if forward < min_forward_m:
+        return None
+    tan_h = math.tan(hfov_rad / 2.0)
+    tan_v = tan_h / aspect
+    return 0.5 + 0.5 * right / (forward * tan_h), 0.5 + 0.5 * down / (forward * tan_v)

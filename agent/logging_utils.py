@@ -12,7 +12,10 @@ A run folder (``chase train --out RUN`` / ``chase eval --out RUN``) holds:
   tracked_truth, ``agent.evaluate``).
 - ``eval_steps.csv`` / ``endurance_steps.csv``: one row per step, ``STEP_COLUMNS``: episode, step,
   time_s, the chaser's and the intruder's true NED positions (m), in_view (0/1), the reward terms
-  align, track, penalty, reward, the true distance_m, and true_in_view (ground truth, 0/1).
+  align, track, penalty, reward, the true distance_m, true_in_view (ground truth, 0/1), the
+  policy's box (centre box_cx, box_cy and width box_w, normalised to the image) and where the
+  intruder truly is in the image (true_cx, true_cy, same units; empty when behind the camera), so a
+  box on clutter shows as a box far from the truth.
 
 Empty cells mean "not available". Rows are flushed as written, so a killed run keeps its log, and a
 resumed run appends to it.
@@ -45,6 +48,7 @@ STEP_COLUMNS = (
     "episode", "step", "time_s",
     "chaser_n", "chaser_e", "chaser_d", "intruder_n", "intruder_e", "intruder_d",
     "in_view", "align", "track", "penalty", "reward", "distance_m", "true_in_view",
+    "box_cx", "box_cy", "box_w", "true_cx", "true_cy",
 )
 
 

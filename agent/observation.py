@@ -37,7 +37,7 @@ VELOCITY_CLIP = 2.0
 Box = tuple[float, float, float, float]  # normalised (x_low, y_low, x_high, y_high)
 
 
-def normalise_box(box_px: Sequence[float] | None, width: int, height: int) -> Box | None:
+def normalise_box(box_px: Sequence[float] | None, width: float, height: float) -> Box | None:
     """Pixel box (x0, y0, x1, y1) -> normalised box clipped to the image; None if empty or missing."""
     if box_px is None:
         return None

@@ -1,6 +1,6 @@
 """Detector frames/s at 320x240 on ONE CPU core: OpenCV DNN vs torch, full detect() and parts.
 
-    python bench/bench_detector.py [--weights agent/weights/detector.onnx] [--seconds 3]
+    python bench/bench_detector.py [--weights agent/weights/detector.onnx] [--seconds 3] [--input 640x480 ...]
 
 Every figure is measured in this run; ratios are to the pre-processing alone (the floor any backend
 pays) and to the unfused eager torch model (the naive way to run it). Two rates per row: frames per
@@ -23,7 +23,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from agent.vision import centernet_decode  # noqa: E402
-from agent.vision.cnn_detector import DEFAULT_WEIGHTS, CnnDetector, _load_torch  # noqa: E402
+from agent.vision.cnn_detector import DEFAULT_WEIGHTS, CnnDetector, _load_torch, parse_input_size  # noqa: E402
 from agent.vision.evaluate import frame_rates  # noqa: E402
 from agent.vision.model import NetConfig, TinyCenterNet  # noqa: E402
 
@@ -38,6 +38,9 @@ def main() -> int:
     ap.add_argument("--weights", type=Path, default=DEFAULT_WEIGHTS)
     ap.add_argument("--seconds", type=float, default=3.0)
     ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--input", action="append", default=None, metavar="WxH",
+                    help="also time detect() at this input size on frames that size (repeatable; "
+                         "default 640x480; 'none' for none)")
     args = ap.parse_args()
     logging.basicConfig(level=logging.WARNING)
     cv2.setNumThreads(1)
@@ -74,12 +77,19 @@ def main() -> int:
         "detect(): torch backend": rate(th_det.detect, frames, args.seconds),
         "detect(): OpenCV DNN backend (shipped)": rate(cv_det.detect, frames, args.seconds),
     }
+    for spec in args.input or ["640x480"]:
+        size = parse_input_size(None if spec == "none" else spec)
+        if size is None:
+            continue
+        big = [rng.integers(0, 256, (size[1], size[0], 3), dtype=np.uint8) for _ in range(8)]
+        det = CnnDetector(args.weights, backend="opencv", input_size=size)
+        rows[f"detect(): OpenCV DNN, {size[0]}x{size[1]} input and frame"] = rate(det.detect, big, args.seconds)
     base_pre = rows["preprocess only (letterbox + blobFromImage)"][0]
     base_eager = rows["network: torch eager (BN unfused)"][0]
     import os
 
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores (shared machines: figures drop under load)")
-    print(f"detector {args.weights.name}, 320x240, one core (torch threads 1, cv2 threads 1), cv2 {cv2.__version__}, torch {torch.__version__}")
+    print(f"detector {args.weights.name}, 320x240 unless the row says, one core (torch threads 1, cv2 threads 1), cv2 {cv2.__version__}, torch {torch.__version__}")
     print(f"{'what':<46} {'frames/s':>9} {'ms':>7} {'x eager torch':>14} {'share of preprocess rate':>25} {'per CPU s':>10}")
     for name, (fps, cpu_fps) in rows.items():
         print(f"{name:<46} {fps:>9.0f} {1e3 / fps:>7.2f} {fps / base_eager:>14.2f} {fps / base_pre:>25.3f} {cpu_fps:>10.0f}")

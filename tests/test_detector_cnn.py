@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from agent.vision import centernet_decode, targets
-from agent.vision.cnn_detector import CnnDetector
+from agent.vision.cnn_detector import CnnDetector, parse_input_size
 from agent.vision.export import onnx_torch_max_diff, save_detector
 from agent.vision.model import STRIDE, TinyCenterNet, fuse_for_inference
 from agent.vision.types import Detection, Detector
@@ -103,6 +103,37 @@ def test_unknown_backend_and_missing_weights(exported, tmp_path) -> None:
         CnnDetector(path, backend="tensorrt")
     with pytest.raises(FileNotFoundError):
         CnnDetector(tmp_path / "none.onnx")
+
+
+def test_input_size_runs_the_net_at_that_size(exported) -> None:
+    _, path = exported
+    image = np.random.default_rng(3).integers(0, 255, (480, 640, 3), dtype=np.uint8)
+    native = CnnDetector(path, input_size=(640, 480), score_threshold=0.0, max_detections=5)
+    assert (native.info.width, native.info.height) == (640, 480)
+    assert native.raw(image).shape == (5, 480 // STRIDE, 640 // STRIDE)  # no letterbox down to 320x240
+    torch_out = CnnDetector(path, backend="torch", input_size=(640, 480)).raw(image)
+    np.testing.assert_allclose(native.raw(image), torch_out, atol=2e-4)
+    assert CnnDetector(path).raw(image).shape == (5, 240 // STRIDE, 320 // STRIDE)
+    for d in native.detect(image):
+        assert 0 <= d.box_px[0] <= d.box_px[2] <= 640 and 0 <= d.box_px[1] <= d.box_px[3] <= 480
+
+
+@pytest.mark.parametrize("size", [(330, 240), (320, 250), (8, 8), (0, 240)])
+def test_input_sizes_off_the_stride_are_refused(exported, size) -> None:
+    _, path = exported
+    with pytest.raises(ValueError, match="multiple of 16"):
+        CnnDetector(path, input_size=size)
+
+
+def test_parse_input_size() -> None:
+    assert parse_input_size("640x480") == (640, 480)
+    assert parse_input_size("480X352") == (480, 352)
+    assert parse_input_size(None) is None and parse_input_size("") is None
+    for bad in ("640", "640x", "axb", "640x480x3"):
+        with pytest.raises(ValueError, match="WxH"):
+            parse_input_size(bad)
+    with pytest.raises(ValueError, match="multiple of 16"):
+        parse_input_size("650x480")
 
 
 def _perfect_map(boxes: np.ndarray, h: int = 60, w: int = 80) -> np.ndarray:

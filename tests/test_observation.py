@@ -7,7 +7,7 @@ import pytest
 
 from agent.action import ACTION_SCALES, ActionScale, VelocityCommand, clip_action, scale_action, unscale_action
 from agent.evaluate import EpisodeResult
-from agent.kinematics import body_to_ned, in_camera_view, ned_to_body, ned_to_body_frd, wrap_pi
+from agent.kinematics import body_to_ned, image_position, in_camera_view, ned_to_body, ned_to_body_frd, wrap_pi
 from agent.observation import (
     NO_BOX,
     ObservationBuilder,
@@ -123,6 +123,22 @@ def test_camera_view_geometry_uses_the_full_attitude():
     assert not in_camera_view(np.array([10.0, 0.0, 7.6]), level, radius_m=0.0)
     assert not in_camera_view(np.array([10.0, 0.0, 7.4]), (0.0, math.radians(10), 0.0))  # pitched up: now below
     assert not in_camera_view(np.array([41.0, 0.0, 0.0]), level)  # beyond the range a detector reaches
+
+
+def test_image_position_is_the_pinhole_projection_of_the_truth():
+    level = (0.0, 0.0, 0.0)
+    assert image_position(np.array([10.0, 0.0, 0.0]), level) == pytest.approx((0.5, 0.5))
+    assert image_position(np.array([10.0, 10.0, 0.0]), level) == pytest.approx((1.0, 0.5))  # the 45 deg edge
+    assert image_position(np.array([10.0, 0.0, -7.5]), level) == pytest.approx((0.5, 0.0))  # top: tan 36.87 deg
+    u, v = image_position(np.array([10.0, 0.0, 0.0]), (0.0, math.radians(10), 0.0))  # nose up: ahead is low
+    assert u == pytest.approx(0.5) and v == pytest.approx(0.5 + 0.5 * math.tan(math.radians(10)) / 0.75)
+    u, _ = image_position(np.array([0.0, 10.0, 0.0]), (0.0, 0.0, math.radians(90)))  # yawed east: ahead
+    assert u == pytest.approx(0.5)
+    assert image_position(np.array([-10.0, 0.0, 0.0]), level) is None  # behind
+    assert image_position(np.array([10.0, 30.0, 0.0]), level)[0] > 1.0  # out of the frame, still placed
+    for rel in (np.array([8.0, 3.0, -2.0]), np.array([5.0, -4.0, 3.0])):  # inside the view <=> inside 0..1
+        u, v = image_position(rel, level)
+        assert (0 <= u <= 1 and 0 <= v <= 1) == in_camera_view(rel, level, radius_m=0.0)
 
 
 def test_episode_result_scores_the_ground_truth_view():

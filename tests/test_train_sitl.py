@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 
 import pytest
 
@@ -49,6 +50,12 @@ def test_eval_on_two_workers_equals_the_serial_eval(tmp_path) -> None:
     steps = read_csv(tmp_path / "run" / "eval_steps.csv")
     assert sorted(set(steps["episode"])) == [1.0, 2.0, 3.0]
     assert len(steps["step"]) == sum(read_csv(tmp_path / "run" / "eval.csv")["steps"])
+    # The step log places the policy's box and the truth in the same image: in tracker mode (the
+    # camera's own tracker) the box is on the intruder, so the two centres agree.
+    gaps = [math.hypot(bx - tx, by - ty) for bx, by, tx, ty, seen in
+            zip(steps["box_cx"], steps["box_cy"], steps["true_cx"], steps["true_cy"], steps["in_view"])
+            if seen == 1.0 and math.isfinite(tx)]
+    assert len(gaps) > 100 and sorted(gaps)[len(gaps) // 2] < 0.03, sorted(gaps)[len(gaps) // 2]
     assert main(["eval", "--connect", "udpin:127.0.0.1:1", *common, "--workers", "2"]) == 2
     # --only re-flies one episode of the seed, bit for bit as it flew among the others.
     only = tmp_path / "only.json"

@@ -43,3 +43,33 @@ def test_vision_env_turns_the_track_by_the_frames_attitude(tmp_path) -> None:
     finally:
         env.close()
         proc.stop()
+
+
+def test_vision_env_with_a_640x480_camera_detects_at_that_size(tmp_path) -> None:
+    """A larger camera and detector input (the MODEL_CARD's "input size"): the frames arrive at
+    640x480, the detector runs on them unshrunk, and the box filter (tuned in 320 px pixels) tracks."""
+    sitl_available()
+    proc = sitl(tmp_path, camera="frames", extra=["--camera-width", "640", "--camera-height", "480"])
+    env = ChaseEnv(EnvConfig(url=proc.url, source="vision", detector_input=(640, 480),
+                             reward=RewardConfig(max_steps=40)))
+    proc.start()
+    try:
+        env.connect()
+        env.reset(options={"sim_seed": 4})
+        seen = 0
+        for _ in range(20):
+            _, _, term, trunc, info = env.step(np.array([0.0, 0.0, 0.0, 0.3], np.float32))
+            box = info["box"]
+            seen += box is not None
+            if box is not None:
+                assert all(0.0 <= v <= 1.0 for v in box)  # normalised by the frame, not by 320x240
+            if term or trunc:
+                break
+        source = env.source
+        assert source.last_frame is not None and source.last_frame.image.shape == (480, 640, 3)
+        assert (source.detector.info.width, source.detector.info.height) == (640, 480)
+        assert source.frames_processed >= 15 and source.receiver.stats.lost == 0
+        assert seen >= 5
+    finally:
+        env.close()
+        proc.stop()

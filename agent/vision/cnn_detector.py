@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 from dataclasses import dataclass
@@ -42,6 +43,28 @@ class ModelInfo:
                       if k in data})
 
 
+INPUT_MULTIPLE = 16  # the deepest stride: other sizes misalign the top-down path's feature maps
+
+
+def check_input_size(width: int, height: int) -> None:
+    if width < INPUT_MULTIPLE or height < INPUT_MULTIPLE or width % INPUT_MULTIPLE or height % INPUT_MULTIPLE:
+        raise ValueError(f"detector input must be at least {INPUT_MULTIPLE} px and a multiple of "
+                         f"{INPUT_MULTIPLE} each way, got {width}x{height}")
+
+
+def parse_input_size(text: str | None) -> tuple[int, int] | None:
+    """``--detector-input WxH`` (e.g. 640x480); None or "" for the model's own size."""
+    if not text:
+        return None
+    parts = text.lower().split("x")
+    try:
+        width, height = (int(v) for v in parts)
+    except ValueError:
+        raise ValueError(f"detector input must be WxH, e.g. 640x480, got {text!r}") from None
+    check_input_size(width, height)
+    return width, height
+
+
 class CnnDetector:
     """Single-class detector; ``detect(rgb)`` returns at most ``max_detections`` boxes, best first
     (default from the sidecar JSON: 1, the single intruder the chase is about).
@@ -59,6 +82,7 @@ class CnnDetector:
         score_threshold: float | None = None,
         nms_iou: float = 0.5,
         max_detections: int | None = None,
+        input_size: tuple[int, int] | None = None,
     ):
         path = Path(weights) if weights is not None else DEFAULT_WEIGHTS
         if path.suffix == ".pt":
@@ -67,6 +91,11 @@ class CnnDetector:
             raise FileNotFoundError(f"detector weights not found: {path}")
         self.path = path
         self.info = ModelInfo.load(path)
+        if input_size is not None:
+            # The net is fully convolutional: a larger input sees a small intruder larger, where the
+            # weights find it more often (MODEL_CARD: "input size"), at (w*h) / (320*240) times the cost.
+            self.info = dataclasses.replace(self.info, width=int(input_size[0]), height=int(input_size[1]))
+        check_input_size(self.info.width, self.info.height)
         self.score_threshold = self.info.score_threshold if score_threshold is None else float(score_threshold)
         self.nms_iou = nms_iou
         self.max_detections = self.info.max_detections if max_detections is None else int(max_detections)

@@ -63,7 +63,7 @@ class PixelWarp:
     """Where a pixel of the earlier frame lies in the later one if only the camera turned."""
 
     def __init__(self, world_from_body_then: np.ndarray, world_from_body_now: np.ndarray,
-                 width: int, height: int, config: EgoMotionConfig | None = None) -> None:
+                 width: float, height: float, config: EgoMotionConfig | None = None) -> None:
         config = config or EgoMotionConfig()
         p = math.radians(config.mount_pitch_deg)
         body_from_cam = np.array([[math.cos(p), 0.0, math.sin(p)], [0.0, 1.0, 0.0], [-math.sin(p), 0.0, math.cos(p)]])

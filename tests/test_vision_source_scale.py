@@ -1,0 +1,59 @@
+"""The vision source tracks the same way whatever the camera's resolution: the box filter works in
+pixels of a 320 px wide frame (where its gate floor and noise were tuned), so a 640x480 camera seen
+by a detector at 640x480 gives the normalised boxes a 320x240 one does."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from agent.boxsource import FILTER_WIDTH_PX, VisionSource, filter_scale, scaled_detection
+from agent.frames import Frame
+from agent.vision.types import Detection
+
+
+class ScriptedIntruder:
+    """Detections at a scripted normalised box, in the pixels of whatever image it is given."""
+
+    def __init__(self, boxes: list[tuple[float, float, float, float] | None]) -> None:
+        self.boxes = boxes
+        self.calls = 0
+
+    def detect(self, image: np.ndarray) -> list[Detection]:
+        box = self.boxes[self.calls]
+        self.calls += 1
+        if box is None:
+            return []
+        h, w = image.shape[:2]
+        return [Detection((box[0] * w, box[1] * h, box[2] * w, box[3] * h), 0.9)]
+
+
+def _track(width: int, height: int, boxes) -> list:
+    source = VisionSource(ScriptedIntruder(boxes), ego_motion=None)
+    out = []
+    for i in range(len(boxes)):
+        source.receiver._queue.append(Frame(np.zeros((height, width, 3), np.uint8), index=i + 1))
+        out.append(source.box())
+    return out
+
+
+def test_640_and_320_cameras_give_the_same_track() -> None:
+    rng = np.random.default_rng(5)
+    boxes, cx = [], 0.5
+    for i in range(40):
+        cx += rng.normal(0, 0.03)  # a small intruder wandering ~10 px a frame at 320 px
+        boxes.append(None if i % 7 == 3 else (cx - 0.01, 0.49, cx + 0.01, 0.51))
+    boxes[20] = (cx + 0.1, 0.49, cx + 0.12, 0.51)  # a jump of ~32 px at 320: inside the 40 px gate floor
+    small, large = _track(320, 240, boxes), _track(640, 480, boxes)
+    assert sum(b is not None for b in small) >= 35
+    for a, b in zip(small, large):
+        assert (a is None) == (b is None)
+        if a is not None:
+            np.testing.assert_allclose(a, b, atol=1e-9)
+
+
+def test_scale_helpers() -> None:
+    frame = Frame(np.zeros((480, 640, 3), np.uint8), index=1)
+    assert filter_scale(frame) == FILTER_WIDTH_PX / 640
+    d = Detection((10.0, 20.0, 30.0, 40.0), 0.7)
+    assert scaled_detection(d, 1.0) is d
+    assert scaled_detection(d, 0.5) == Detection((5.0, 10.0, 15.0, 20.0), 0.7)
