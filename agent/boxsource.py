@@ -11,7 +11,10 @@ the vehicle reads (``vehicle.add_listener``) and are asked for the box once per 
   (``zoom``), while the filter tracks a small box, the detector also looks at a zoomed region around
   the box it expects (``agent.vision.roi_zoom``). With ``ego_motion`` (the default) the filter's
   track is first turned by the camera's rotation since the last frame (``agent.vision.ego_motion``:
-  the frame's CAMERA_IMAGE_CAPTURED attitude, else the autopilot's latest ATTITUDE).
+  the frame's CAMERA_IMAGE_CAPTURED attitude, else the autopilot's latest ATTITUDE). With a
+  ``near_detector`` (the detector at its trained 320x240 when ``detector`` runs at a larger input),
+  a frame whose track expects a box wider or taller than ``near_box_px`` (in 320-px-wide pixels)
+  goes through the near one instead: a larger input finds far intruders but misses near ones.
 
 A box is used for at most ``max_age_steps`` steps without a fresh report; after that it is "not
 in view" (a camera that stopped talking must not freeze the last box into the observation).
@@ -108,6 +111,9 @@ class TrackerSource:
 # The box filter's pixel constants (gate floor, noise) were tuned on 320 px wide frames: it works
 # in pixels of a frame that wide whatever the camera sends, so a 640x480 camera tracks the same way.
 FILTER_WIDTH_PX = 320.0
+# Above this (320-px-wide pixels: an intruder nearer than ~3 m) a 640x480 input misses it (held-out
+# chase views, 0-2 m: recall 0.54 at 640x480, 0.99 at 320x240) and the near detector takes over.
+NEAR_BOX_PX = 32.0
 
 
 def filter_scale(frame: Frame) -> float:
@@ -125,10 +131,14 @@ class VisionSource:
 
     def __init__(self, detector: Any, *, camera_sysid: int = 1, camera_compid: int = CAMERA_COMPID,
                  jpg_quality: int = DEFAULT_JPEG_QUALITY, max_age_steps: int = 1, box_filter: Any = None,
-                 zoom: Any = None, ego_motion: EgoMotionConfig | None = EgoMotionConfig()) -> None:
+                 zoom: Any = None, ego_motion: EgoMotionConfig | None = EgoMotionConfig(),
+                 near_detector: Any = None, near_box_px: float = NEAR_BOX_PX) -> None:
         from agent.vision.box_filter import BoxFilter  # vision pieces only when frames are used
 
         self.detector = detector
+        self.near_detector = near_detector  # None: ``detector`` for every frame
+        self.near_box_px = near_box_px
+        self.near_passes = 0
         self.zoom = zoom  # an agent.vision.roi_zoom.ZoomConfig, or None: the full-frame pass only
         self.ego_motion = ego_motion  # None: the filter sees raw pixel motion
         self._attitude: tuple[float, float, float] | None = None  # latest ATTITUDE (roll, pitch, yaw)
@@ -177,6 +187,16 @@ class VisionSource:
             self.warps_applied += 1
         self._last_rotation = rotation
 
+    def _detector_for(self, gap: float) -> Any:
+        """The near detector when the track expects a big box, else the main one."""
+        if self.near_detector is None:
+            return self.detector
+        predicted = self.filter.predicted_box(gap)
+        if predicted is None or max(predicted[2] - predicted[0], predicted[3] - predicted[1]) <= self.near_box_px:
+            return self.detector
+        self.near_passes += 1
+        return self.near_detector
+
     def box(self) -> Box | None:
         frames = self.receiver.pop_frames()
         if not frames:
@@ -191,7 +211,7 @@ class VisionSource:
         if self.ego_motion is not None:
             self._compensate_ego_motion(frame)
         scale = filter_scale(frame)
-        self.last_detections = self.detector.detect(frame.image)
+        self.last_detections = self._detector_for(float(gap)).detect(frame.image)
         if self.zoom is not None:
             from agent.vision.roi_zoom import merge, wants_zoom, zoom_detect
 

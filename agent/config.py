@@ -17,7 +17,7 @@ from agent.action import ActionScale, AltitudeFloor, min_altitude_arg
 from agent.env import ChaseEnv, EnvConfig
 from agent.reward import RewardConfig
 from agent.sitl_process import PAPER_MISSION, SitlOptions, SitlProcess
-from agent.vision_args import add_vision_arguments
+from agent.vision_args import add_camera_size_argument, add_vision_arguments
 
 log = logging.getLogger(__name__)
 
@@ -39,6 +39,7 @@ def add_env_arguments(parser: argparse.ArgumentParser) -> None:
                    help="observation source: the camera's onboard tracker, or frames + detector")
     g.add_argument("--detector", default=None, help="vision: detector weights (default: the shipped one)")
     add_vision_arguments(g)
+    add_camera_size_argument(g)
     g.add_argument("--roi-zoom", type=float, default=0.0, metavar="FACTOR",
                    help="vision: also run the detector on the region around a small tracked box, zoomed "
                         "FACTOR times, e.g. 2 (default 0: the full frame only; see agent/vision/roi_zoom.py)")
@@ -59,7 +60,8 @@ def env_config_from_args(args: argparse.Namespace, url: str) -> EnvConfig:
         sysid=args.sysid,
         source=args.source,
         detector_weights=args.detector,
-        detector_input=args.detector_input,
+        detector_input=vision_detector_input(args),
+        detector_threshold=args.detector_threshold,
         jpg_quality=args.jpeg_quality,
         roi_zoom=args.roi_zoom,
         ego_motion=not args.no_ego_motion,
@@ -68,6 +70,14 @@ def env_config_from_args(args: argparse.Namespace, url: str) -> EnvConfig:
         altitude_floor=AltitudeFloor(min_m=args.min_altitude),
         reward=RewardConfig(max_steps=args.max_steps),
     )
+
+
+def vision_detector_input(args: argparse.Namespace) -> tuple[int, int] | None:
+    """--detector-input, else the camera a SITL started for the run has (--camera-size), else None
+    (with --connect the camera is whatever it is: the model's own input size)."""
+    if args.detector_input is not None:
+        return args.detector_input
+    return None if args.connect else getattr(args, "camera_size", None)
 
 
 def detector_problem(args: argparse.Namespace) -> str | None:
@@ -98,7 +108,8 @@ def open_env(args: argparse.Namespace, run_dir: Path | None = None, config: EnvC
             stack.callback(tmp.cleanup)
             run_dir = Path(tmp.name)
         state_dir, log_path = run_dir / "sitl-state", run_dir / "sitl.log"
-        sitl = SitlProcess(SitlOptions(instance=args.instance, camera=camera, mission=args.mission,
+        camera_size = getattr(args, "camera_size", None) if camera == "frames" else None
+        sitl = SitlProcess(SitlOptions(instance=args.instance, camera=camera, camera_size=camera_size, mission=args.mission,
                                        extra=list(args.sitl_arg), log_path=log_path, state_dir=state_dir,
                                        tlog=args.tlog, lockstep=getattr(args, "lockstep", True)))  # replay --realtime: free
         url = sitl.url

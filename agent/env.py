@@ -59,6 +59,7 @@ class EnvConfig:
     jpg_quality: int = DEFAULT_JPEG_QUALITY  # vision: asked of the camera; the training frames' own
     detector_weights: str | None = None  # vision: None = the shipped detector
     detector_input: tuple[int, int] | None = None  # vision: detector input WxH (None: the model's, 320x240)
+    detector_threshold: float | None = None  # vision: None = the model's tuned one (0.5 at a larger input)
     roi_zoom: float = 0.0  # vision: zoom of a second detector pass around a small tracked box (0: none)
     ego_motion: bool = True  # vision: turn the box filter's track by the camera's rotation between frames
     camera_sysid: int = wc.CHASER_SYSID
@@ -104,11 +105,13 @@ def make_source(cfg: EnvConfig, detector: Any = None) -> BoxSource:
     from agent.vision.ego_motion import EgoMotionConfig
     from agent.vision.roi_zoom import zoom_from_factor
 
+    near_detector = None
     if detector is None:
-        from agent.vision.cnn_detector import CnnDetector
+        from agent.vision.cnn_detector import detector_pair
 
-        detector = CnnDetector(cfg.detector_weights, input_size=cfg.detector_input)
-    return VisionSource(detector, camera_sysid=cfg.camera_sysid, camera_compid=cfg.camera_compid,
+        detector, near_detector = detector_pair(cfg.detector_weights, cfg.detector_input, cfg.detector_threshold)
+    return VisionSource(detector, near_detector=near_detector,
+                        camera_sysid=cfg.camera_sysid, camera_compid=cfg.camera_compid,
                         jpg_quality=cfg.jpg_quality, max_age_steps=cfg.max_box_age_steps,
                         zoom=zoom_from_factor(cfg.roi_zoom),
                         ego_motion=EgoMotionConfig(cfg.camera_hfov_deg, cfg.camera_mount_pitch_deg)

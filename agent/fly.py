@@ -150,19 +150,20 @@ def run(args: argparse.Namespace) -> int:
         if args.source == "tracker":
             source: Any = TrackerSource(camera_sysid or 1, args.camera_compid, 1.0 / args.control_period)
         else:
-            from agent.vision.cnn_detector import CnnDetector
+            from agent.vision.cnn_detector import detector_pair
             from agent.vision.ego_motion import EgoMotionConfig
             from agent.vision.roi_zoom import zoom_from_factor
 
             try:
                 zoom = zoom_from_factor(args.roi_zoom)
                 ego = None if args.no_ego_motion else EgoMotionConfig(args.camera_hfov, args.camera_mount_pitch)
-                detector = CnnDetector(args.detector, input_size=args.detector_input)
+                detector, near_detector = detector_pair(args.detector, args.detector_input, args.detector_threshold)
             except (FileNotFoundError, ValueError) as exc:
                 log.error("refusing to fly with --source vision: %s", exc)
                 return EXIT_REFUSED
             source = VisionSource(detector, camera_sysid=camera_sysid or 1, camera_compid=args.camera_compid,
-                                  jpg_quality=args.jpeg_quality, zoom=zoom, ego_motion=ego)
+                                  jpg_quality=args.jpeg_quality, zoom=zoom, ego_motion=ego,
+                                  near_detector=near_detector)
         try:
             if camera_sysid is None and args.sysid is not None:
                 _retarget_camera(source, args.sysid)

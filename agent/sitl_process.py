@@ -34,6 +34,7 @@ class SitlOptions:
     instance: int = 0
     lockstep: bool = True
     camera: str = "tracker"  # off | frames | tracker
+    camera_size: tuple[int, int] | None = None  # frames: --camera-width/--camera-height (None: the SITL's 320x240)
     mission: str | None = None
     extra: list[str] = field(default_factory=list)
     log_path: Path | None = None
@@ -56,6 +57,8 @@ class SitlProcess:
     def command(self) -> list[str]:
         o = self.options
         cmd = [sys.executable, "-m", "chase", "sitl", "-I", str(o.instance), "--camera", o.camera]
+        if o.camera_size is not None:
+            cmd += ["--camera-width", str(o.camera_size[0]), "--camera-height", str(o.camera_size[1])]
         if o.lockstep:
             cmd.append("--lockstep")
         if o.mission:

@@ -6,6 +6,11 @@ import argparse
 
 from agent.frames import DEFAULT_JPEG_QUALITY
 
+# The camera a vision run asks of a SITL it starts, and the detector's input for it. Against 320x240
+# (the camera's own default and the size the detector was trained at), episodes 1-30 of
+# `chase eval --source vision --seed 2026` went from 6 to 16 tracked by the truth (README).
+VISION_CAMERA_SIZE = (640, 480)
+
 
 def add_vision_arguments(group: argparse._ArgumentGroup) -> None:
     """The frame and detector options ``chase train``, ``eval`` and ``fly`` share."""
@@ -15,13 +20,31 @@ def add_vision_arguments(group: argparse._ArgumentGroup) -> None:
     group.add_argument("--detector-input", type=detector_input_arg, default=None, metavar="WxH",
                        help="vision: run the detector at this input size, multiples of 16 (default: the "
                             "model's, 320x240); a larger one finds small intruders more often at a higher cost, "
-                            "e.g. 640x480 with --sitl-arg=--camera-width=640 --sitl-arg=--camera-height=480")
+                            "e.g. 640x480 for a 640x480 camera (with a SITL started for you: --camera-size)")
+    group.add_argument("--detector-threshold", type=score_threshold_arg, default=None, metavar="T",
+                       help="vision: the detector's score threshold (default: the model's tuned one at its own "
+                            "input size, 0.5 at a larger input; see agent/vision/MODEL_CARD.md)")
+
+
+def add_camera_size_argument(group: argparse._ArgumentGroup) -> None:
+    """``--camera-size`` for commands that start the SITL themselves (eval, train, replay)."""
+    default = f"{VISION_CAMERA_SIZE[0]}x{VISION_CAMERA_SIZE[1]}"
+    group.add_argument("--camera-size", type=detector_input_arg, default=VISION_CAMERA_SIZE, metavar="WxH",
+                       help=f"vision, with the SITL started for you: the camera's resolution (default {default}); "
+                            "the detector runs at it unless --detector-input says otherwise")
 
 
 def jpeg_quality_arg(text: str) -> int:
     value = int(text)
     if not 1 <= value <= 100:
         raise argparse.ArgumentTypeError(f"JPEG quality must be 1..100, got {value}")
+    return value
+
+
+def score_threshold_arg(text: str) -> float:
+    value = float(text)
+    if not 0.0 < value < 1.0:
+        raise argparse.ArgumentTypeError(f"score threshold must be in (0, 1), got {text}")
     return value
 
 

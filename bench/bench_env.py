@@ -6,7 +6,8 @@ with a fixed policy (PID by default, which needs no weights) and prints the figu
 asserted.
 
     python bench/bench_env.py --source tracker --steps 2000
-    python bench/bench_env.py --source vision --steps 300
+    python bench/bench_env.py --source vision --steps 300                       # 640x480, the default
+    python bench/bench_env.py --source vision --steps 300 --camera-size 320x240  # the camera's own default
     python bench/bench_env.py --fake   # the agent side alone, against the kinematic test peer
 """
 
@@ -27,6 +28,7 @@ from agent.env import ChaseEnv, EnvConfig  # noqa: E402
 from agent.pid import PidPolicy  # noqa: E402
 from agent.reward import RewardConfig  # noqa: E402
 from agent.sitl_process import PAPER_MISSION, SitlOptions, SitlProcess  # noqa: E402
+from agent.vision_args import VISION_CAMERA_SIZE, detector_input_arg  # noqa: E402
 
 log = logging.getLogger("bench_env")
 
@@ -73,9 +75,13 @@ def main() -> int:
     p.add_argument("--detector", default=None,
                    help="vision: weights (default: the shipped detector); 'none' = no detector pass "
                         "(render + JPEG + MAVLink + decode + filter only)")
+    p.add_argument("--camera-size", type=detector_input_arg, default=VISION_CAMERA_SIZE, metavar="WxH",
+                   help="vision: the SITL camera's resolution, and the detector's input (default 640x480, "
+                        "as chase eval --source vision)")
     args = p.parse_args()
     logging.basicConfig(level=logging.WARNING)
-    cfg = EnvConfig(source=args.source, control_period_s=args.control_period, reward=RewardConfig(max_steps=750))
+    cfg = EnvConfig(source=args.source, control_period_s=args.control_period, reward=RewardConfig(max_steps=750),
+                    detector_input=args.camera_size if args.source == "vision" and not args.connect else None)
     sitl = sim = None
     if args.fake:  # in its own process: a thread would fight the agent for the GIL
         import subprocess
@@ -92,6 +98,7 @@ def main() -> int:
     else:
         inst = args.instance if args.instance is not None else random.randint(30, 90)
         sitl = SitlProcess(SitlOptions(instance=inst, camera="frames" if args.source == "vision" else "tracker",
+                                       camera_size=args.camera_size if args.source == "vision" else None,
                                        mission=str(PAPER_MISSION), state_dir=Path(f"/tmp/bench-env-I{inst}"),
                                        log_path=Path(f"/tmp/bench-env-I{inst}/sitl.log")))
         cfg.url = sitl.url
@@ -113,7 +120,8 @@ def main() -> int:
     peer = "fake kinematic peer" if args.fake else "chase sitl --lockstep"
     if args.source == "vision":
         st = env.source.receiver.stats
-        peer += f", detector {args.detector or 'shipped'}, {st.completed} frames ({st.lost} lost)"
+        size = "x".join(map(str, args.camera_size)) if not args.connect else "the camera's"
+        peer += f", {size} frames, detector {args.detector or 'shipped'}, {st.completed} frames ({st.lost} lost)"
     print(f"{args.source:8s} via {peer}: {r['steps']} steps in {r['wall_s']:.2f} s = {r['steps_per_s']:.0f} steps/s "
           f"({r['sim_x_realtime']:.0f}x real time at {args.control_period * 1000:.0f} ms/step, "
           f"agent process CPU {r['agent_cpu_ms']:.2f} ms/step of which policy {r['act_ms']:.2f}, "

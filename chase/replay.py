@@ -38,6 +38,7 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
+from agent.vision_args import VISION_CAMERA_SIZE, add_camera_size_argument
 from chase.run_folder import (AGENT_TLOG, LOST_STEPS, METRICS_JSON, STEPS_CSV, TLOG, VIDEO, RunInfo, StepLog,
                               StepRecord, compute_metrics, default_run_dir, read_steps, slug, write_metrics)
 
@@ -60,6 +61,7 @@ class ReplayConfig:
     action_scale: str = "default"
     min_altitude_m: float = 0.0  # the chaser's altitude floor above home (0: off)
     detector: str | None = None
+    camera_size: tuple[int, int] = VISION_CAMERA_SIZE  # frames, with the SITL started here: its resolution
     instance: int = 0
     connect: str | None = None
     sitl_args: list[str] = field(default_factory=list)
@@ -175,7 +177,7 @@ def _env_args(prep: PreparedReplay) -> argparse.Namespace:
         extra += ["--speedup", "1"]
     return argparse.Namespace(connect=cfg.connect, instance=cfg.instance, mission=str(prep.mission_path),
                               sitl_arg=extra + list(cfg.sitl_args), tlog=True, lockstep=not cfg.realtime,
-                              source="tracker" if cfg.camera == "tracker" else "vision")
+                              source="tracker" if cfg.camera == "tracker" else "vision", camera_size=cfg.camera_size)
 
 
 def _env_config(prep: PreparedReplay, trained_scale: Any) -> Any:
@@ -192,6 +194,7 @@ def _env_config(prep: PreparedReplay, trained_scale: Any) -> Any:
     reward = RewardConfig(max_steps=prep.steps, lost_steps=prep.steps + 1)
     return EnvConfig(url="", lockstep=not cfg.realtime, source="tracker" if cfg.camera == "tracker" else "vision",
                      detector_weights=cfg.detector, control_period_s=cfg.control_period_s, action_scale=scale,
+                     detector_input=None if cfg.connect else cfg.camera_size,
                      altitude_floor=AltitudeFloor(min_m=cfg.min_altitude_m), reward=reward)
 
 
@@ -405,6 +408,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--min-altitude", type=float, default=0.0, metavar="M",
                         help="never command the chaser below M metres above home (default 0: off)")
     parser.add_argument("--detector", default=None, help="--camera frames: detector weights (default: shipped)")
+    add_camera_size_argument(parser)
     parser.add_argument("-I", "--instance", type=int, default=0, help="SITL instance N (ports 5760+10N, 14550+10N)")
     parser.add_argument("--connect", metavar="URL", default=None,
                         help="use a simulator already running with the mission (lockstep unless --realtime) "
@@ -419,7 +423,8 @@ def config_from_args(args: argparse.Namespace) -> ReplayConfig:
     return ReplayConfig(mission=args.mission or "", policy=args.policy, seed=args.seed, out=args.out,
                         realtime=args.realtime, camera=args.camera, duration_s=args.duration,
                         control_period_s=args.control_period, action_scale=args.action_scale,
-                        min_altitude_m=args.min_altitude, detector=args.detector, instance=args.instance, connect=args.connect, sitl_args=list(args.sitl_arg),
+                        min_altitude_m=args.min_altitude, detector=args.detector, camera_size=args.camera_size,
+                        instance=args.instance, connect=args.connect, sitl_args=list(args.sitl_arg),
                         video=not args.no_video, progress=not args.no_progress)
 
 

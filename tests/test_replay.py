@@ -294,7 +294,7 @@ def test_replay_with_camera_frames_records_them(tmp_path: Path, monkeypatch: pyt
 
     weights = tmp_path / "stub.onnx"
     weights.write_bytes(b"stub")  # replay checks the weights exist; the stub detector never reads them
-    monkeypatch.setattr(cnn, "CnnDetector", DarkBlobDetector)
+    monkeypatch.setattr(cnn, "detector_pair", lambda *a, **k: (DarkBlobDetector(), None))
     out = tmp_path / "run"
     assert _replay_against_fake(out, "--camera", "frames", "--detector", str(weights)) == 0
     metrics = json.loads((out / "metrics.json").read_text())

@@ -68,6 +68,7 @@ def test_vision_env_with_a_640x480_camera_detects_at_that_size(tmp_path) -> None
         source = env.source
         assert source.last_frame is not None and source.last_frame.image.shape == (480, 640, 3)
         assert (source.detector.info.width, source.detector.info.height) == (640, 480)
+        assert (source.near_detector.info.width, source.near_detector.info.height) == (320, 240)
         assert source.frames_processed >= 15 and source.receiver.stats.lost == 0
         assert seen >= 5
     finally:

@@ -57,3 +57,33 @@ def test_scale_helpers() -> None:
     d = Detection((10.0, 20.0, 30.0, 40.0), 0.7)
     assert scaled_detection(d, 1.0) is d
     assert scaled_detection(d, 0.5) == Detection((5.0, 10.0, 15.0, 20.0), 0.7)
+
+
+def test_a_big_tracked_box_goes_through_the_near_detector() -> None:
+    """A larger detector input misses near intruders: once the track expects a box wider than
+    near_box_px (320-px-wide pixels), the frame goes through the near detector instead."""
+    small, big = (0.48, 0.48, 0.52, 0.52), (0.35, 0.35, 0.65, 0.65)  # 12.8 px and 96 px wide at 320
+    script = [small] * 4 + [big] * 6 + [small] * 6
+    main_det, near_det = ScriptedIntruder(script), ScriptedIntruder(script)
+    source = VisionSource(main_det, near_detector=near_det, ego_motion=None)
+    used = []
+    for i in range(len(script)):
+        source.receiver._queue.append(Frame(np.zeros((480, 640, 3), np.uint8), index=i + 1))
+        before = source.near_passes
+        # both doubles answer from the same script position, whichever one is asked
+        main_det.calls = near_det.calls = i
+        source.box()
+        used.append("near" if source.near_passes > before else "main")
+    assert used[:5] == ["main"] * 5  # no track yet, then small boxes: the main (larger-input) detector
+    assert used[5:10] == ["near"] * 5  # the track has grown past 32 px: the near detector
+    assert used[-3:] == ["main"] * 3  # back to small: the main one again
+    assert VisionSource(main_det, ego_motion=None).near_detector is None
+
+
+def test_detector_pair_adds_a_near_detector_only_for_a_larger_input() -> None:
+    from agent.vision.cnn_detector import detector_pair
+
+    main, near = detector_pair(None, (640, 480))
+    assert (main.info.width, main.info.height) == (640, 480)
+    assert near is not None and (near.info.width, near.info.height) == (320, 240)
+    assert detector_pair(None, None)[1] is None and detector_pair(None, (320, 240))[1] is None

@@ -48,8 +48,8 @@ INPUT_MULTIPLE = 16  # the deepest stride: other sizes misalign the top-down pat
 
 def check_input_size(width: int, height: int) -> None:
     if width < INPUT_MULTIPLE or height < INPUT_MULTIPLE or width % INPUT_MULTIPLE or height % INPUT_MULTIPLE:
-        raise ValueError(f"detector input must be at least {INPUT_MULTIPLE} px and a multiple of "
-                         f"{INPUT_MULTIPLE} each way, got {width}x{height}")
+        raise ValueError(f"{width}x{height}: a detector input (and a camera the detector runs at) must be at "
+                         f"least {INPUT_MULTIPLE} px and a multiple of {INPUT_MULTIPLE} each way")
 
 
 def parse_input_size(text: str | None) -> tuple[int, int] | None:
@@ -157,3 +157,23 @@ def _load_torch(pt_path: Path):
     model = TinyCenterNet(NetConfig(**ckpt["net"]))
     model.load_state_dict(ckpt["state_dict"])
     return fuse_for_inference(model)
+
+
+# At a larger input than the model's own, the tuned threshold lets more clutter through (held-out
+# chase views at 640x480: 10 false alarms in 61 empty frames at 0.40, 3 at 0.50), and in the vision
+# chase 0.50 tracked 16 of 30 episodes by the truth against 12 at 0.40 (README).
+LARGE_INPUT_SCORE_THRESHOLD = 0.5
+
+
+def detector_pair(weights: str | Path | None = None, input_size: tuple[int, int] | None = None,
+                  score_threshold: float | None = None) -> tuple[CnnDetector, CnnDetector | None]:
+    """The detector at ``input_size`` and, when that is larger than the size it was trained at, the
+    same weights at their own size for near intruders (``VisionSource.near_detector``), else None.
+    ``score_threshold`` None: the model's own at its size, ``LARGE_INPUT_SCORE_THRESHOLD`` above it."""
+    main = CnnDetector(weights, input_size=input_size, score_threshold=score_threshold)
+    own = ModelInfo.load(main.path)
+    if main.info.width * main.info.height <= own.width * own.height:
+        return main, None
+    threshold = LARGE_INPUT_SCORE_THRESHOLD if score_threshold is None else score_threshold
+    main.score_threshold = threshold
+    return main, CnnDetector(weights, score_threshold=threshold)

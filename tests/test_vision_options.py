@@ -1,0 +1,57 @@
+"""The vision options reach what they configure: a SITL started for a vision run gets the camera
+size, the detector runs at it with the near detector and the larger input's threshold, --connect
+leaves the detector at the model's own size, and bad values are refused by the parser."""
+
+from __future__ import annotations
+
+import argparse
+
+import pytest
+
+from agent.config import add_env_arguments, env_config_from_args, vision_detector_input
+from agent.sitl_process import SitlOptions, SitlProcess
+from agent.vision.cnn_detector import LARGE_INPUT_SCORE_THRESHOLD, detector_pair
+from agent.vision_args import VISION_CAMERA_SIZE
+
+
+def _args(*argv: str) -> argparse.Namespace:
+    parser = argparse.ArgumentParser()
+    add_env_arguments(parser)
+    return parser.parse_args(list(argv))
+
+
+def test_a_started_sitl_gets_the_camera_size_and_the_detector_runs_at_it() -> None:
+    args = _args("--source", "vision")
+    assert args.camera_size == VISION_CAMERA_SIZE and vision_detector_input(args) == VISION_CAMERA_SIZE
+    cfg = env_config_from_args(args, "udpin:127.0.0.1:14550")
+    assert cfg.detector_input == VISION_CAMERA_SIZE and cfg.detector_threshold is None
+    cmd = SitlProcess(SitlOptions(camera="frames", camera_size=args.camera_size)).command()
+    w, h = cmd.index("--camera-width"), cmd.index("--camera-height")
+    assert (cmd[w + 1], cmd[h + 1]) == ("640", "480")
+    assert "--camera-width" not in SitlProcess(SitlOptions(camera="frames")).command()
+
+
+def test_connect_leaves_the_detector_at_the_models_size_unless_told() -> None:
+    assert vision_detector_input(_args("--source", "vision", "--connect", "udpin:127.0.0.1:14550")) is None
+    told = _args("--source", "vision", "--connect", "udpin:127.0.0.1:14550", "--detector-input", "480x352")
+    assert vision_detector_input(told) == (480, 352)
+    assert vision_detector_input(_args("--camera-size", "320x240")) == (320, 240)
+
+
+def test_the_larger_input_gets_its_own_threshold_and_a_near_detector() -> None:
+    main, near = detector_pair(None, (640, 480))
+    assert main.score_threshold == near.score_threshold == LARGE_INPUT_SCORE_THRESHOLD
+    main, near = detector_pair(None, (640, 480), 0.45)
+    assert main.score_threshold == near.score_threshold == 0.45
+    own, none = detector_pair(None, None)
+    assert none is None and own.score_threshold == own.info.score_threshold  # the tuned 0.40
+
+
+@pytest.mark.parametrize("argv", [
+    ("--camera-size", "650x480"), ("--camera-size", "640"), ("--detector-input", "0x0"),
+    ("--detector-threshold", "1.5"), ("--detector-threshold", "0"), ("--jpeg-quality", "101"),
+])
+def test_bad_vision_options_are_refused(argv, capsys) -> None:
+    with pytest.raises(SystemExit):
+        _args(*argv)
+    assert "error: argument" in capsys.readouterr().err
