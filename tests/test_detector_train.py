@@ -177,3 +177,18 @@ def test_mine_leaves_out_misses_beyond_the_distance_limit(data, tmp_path) -> Non
     near = mine(det, samples, tmp_path / "all", config=MineConfig(repeat=1, kind="miss", max_miss_distance_m=1e6))
     none = mine(det, samples, tmp_path / "none", config=MineConfig(repeat=1, kind="miss", max_miss_distance_m=1e-3))
     assert near["mined"] > 0 and none["mined"] == 0
+
+
+def test_detector_eval_writes_the_json_keys_and_takes_an_input_size(data, tmp_path) -> None:
+    """`chase detector eval` on a labelled set: the issue's JSON keys, at the model's input size and
+    at a larger one; a bad --input is refused with the reason."""
+    from chase.cli import main
+
+    for extra, size in (([], [320, 240]), (["--input", "640x480"], [640, 480])):
+        out = tmp_path / f"eval{size[0]}.json"
+        assert main(["detector", "eval", "--data", str(data), "--fps-seconds", "0", "--json", str(out), *extra]) == 0
+        report = json.loads(out.read_text())
+        assert {"precision", "recall", "mean_iou", "fps", "by_distance"} <= set(report)
+        assert report["input_size"] == size
+    with pytest.raises(SystemExit, match="multiple of 16"):
+        main(["detector", "eval", "--data", str(data), "--input", "650x480"])

@@ -37,6 +37,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     e.add_argument("--yolo", type=Path, default=None, help="score a YOLOv5/v8 ONNX export instead")
     e.add_argument("--backend", choices=("opencv", "torch"), default="opencv")
     e.add_argument("--score-threshold", type=float, default=None)
+    e.add_argument("--input", default=None, metavar="WxH",
+                   help="run the detector at this input size (multiples of 16; default: the model's, 320x240), "
+                        "e.g. 640x480 on a set rendered with `chase dataset --width 640 --height 480`")
     e.add_argument("--max-images", type=int, default=None)
     e.add_argument("--iou", type=float, default=0.5, help="IoU a detection needs to count as found (default 0.5)")
     e.add_argument("--max-detections", type=int, default=None, help="boxes kept per frame (default: the detector's)")
@@ -135,7 +138,13 @@ def _eval(args: argparse.Namespace) -> int:
     else:
         from agent.vision.cnn_detector import CnnDetector
 
+        from agent.vision.cnn_detector import parse_input_size
+
         kw = {} if args.max_detections is None else {"max_detections": args.max_detections}
+        try:
+            kw["input_size"] = parse_input_size(args.input)
+        except ValueError as exc:
+            raise SystemExit(f"chase detector eval: --input: {exc}") from None
         det = CnnDetector(args.weights, backend=args.backend, score_threshold=args.score_threshold, **kw)
         trained_on = _trained_on(det.path)
         if trained_on and args.data.resolve() in {Path(p).resolve() for p in trained_on.split(",")}:
@@ -145,6 +154,8 @@ def _eval(args: argparse.Namespace) -> int:
         samples = samples[: args.max_images]
     report = evaluate(det, samples, iou_threshold=args.iou).to_dict()
     report["iou_threshold"] = args.iou
+    info = getattr(det, "info", None)
+    report["input_size"] = None if info is None else [info.width, info.height]
     if args.fps_seconds > 0:
         report["fps"], report["fps_cpu"] = measure_fps(det, [s.load_rgb() for s in samples[:50]], args.fps_seconds)
     else:
