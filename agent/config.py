@@ -55,7 +55,9 @@ def add_env_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def env_config_from_args(args: argparse.Namespace, url: str) -> EnvConfig:
+    size = None if args.connect or args.source != "vision" else getattr(args, "camera_size", None)
     return EnvConfig(
+        camera_aspect=4.0 / 3.0 if size is None else size[0] / size[1],  # the ground truth's frustum
         url=url,
         sysid=args.sysid,
         source=args.source,

@@ -12,7 +12,7 @@ from agent.frames import DEFAULT_JPEG_QUALITY
 VISION_CAMERA_SIZE = (640, 480)
 
 
-def add_vision_arguments(group: argparse._ArgumentGroup) -> None:
+def add_vision_arguments(group: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
     """The frame and detector options ``chase train``, ``eval`` and ``fly`` share."""
     group.add_argument("--jpeg-quality", type=jpeg_quality_arg, default=DEFAULT_JPEG_QUALITY, metavar="Q",
                        help=f"vision: JPEG quality asked of the camera, 1-100 (default {DEFAULT_JPEG_QUALITY}: "
@@ -26,7 +26,7 @@ def add_vision_arguments(group: argparse._ArgumentGroup) -> None:
                             "input size, 0.5 at a larger input; see agent/vision/MODEL_CARD.md)")
 
 
-def add_camera_size_argument(group: argparse._ArgumentGroup) -> None:
+def add_camera_size_argument(group: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
     """``--camera-size`` for commands that start the SITL themselves (eval, train, replay)."""
     default = f"{VISION_CAMERA_SIZE[0]}x{VISION_CAMERA_SIZE[1]}"
     group.add_argument("--camera-size", type=detector_input_arg, default=VISION_CAMERA_SIZE, metavar="WxH",

@@ -195,6 +195,8 @@ def _env_config(prep: PreparedReplay, trained_scale: Any) -> Any:
     return EnvConfig(url="", lockstep=not cfg.realtime, source="tracker" if cfg.camera == "tracker" else "vision",
                      detector_weights=cfg.detector, control_period_s=cfg.control_period_s, action_scale=scale,
                      detector_input=None if cfg.connect else cfg.camera_size,
+                     camera_aspect=4.0 / 3.0 if cfg.connect or cfg.camera == "tracker"
+                     else cfg.camera_size[0] / cfg.camera_size[1],
                      altitude_floor=AltitudeFloor(min_m=cfg.min_altitude_m), reward=reward)
 
 

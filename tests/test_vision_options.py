@@ -25,6 +25,8 @@ def test_a_started_sitl_gets_the_camera_size_and_the_detector_runs_at_it() -> No
     assert args.camera_size == VISION_CAMERA_SIZE and vision_detector_input(args) == VISION_CAMERA_SIZE
     cfg = env_config_from_args(args, "udpin:127.0.0.1:14550")
     assert cfg.detector_input == VISION_CAMERA_SIZE and cfg.detector_threshold is None
+    wide = env_config_from_args(_args("--source", "vision", "--camera-size", "640x352"), "udpin:127.0.0.1:14550")
+    assert wide.camera_aspect == 640 / 352  # the ground truth's frustum follows the camera
     cmd = SitlProcess(SitlOptions(camera="frames", camera_size=args.camera_size)).command()
     w, h = cmd.index("--camera-width"), cmd.index("--camera-height")
     assert (cmd[w + 1], cmd[h + 1]) == ("640", "480")
