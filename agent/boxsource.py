@@ -187,11 +187,10 @@ class VisionSource:
             self.warps_applied += 1
         self._last_rotation = rotation
 
-    def _detector_for(self, gap: float) -> Any:
-        """The near detector when the track expects a big box, else the main one."""
+    def _detector_for(self, predicted: Box | None) -> Any:
+        """The near detector when the track expects a big box (``predicted``, filter pixels), else the main one."""
         if self.near_detector is None:
             return self.detector
-        predicted = self.filter.predicted_box(gap)
         if predicted is None or max(predicted[2] - predicted[0], predicted[3] - predicted[1]) <= self.near_box_px:
             return self.detector
         self.near_passes += 1
@@ -211,11 +210,11 @@ class VisionSource:
         if self.ego_motion is not None:
             self._compensate_ego_motion(frame)
         scale = filter_scale(frame)
-        self.last_detections = self._detector_for(float(gap)).detect(frame.image)
+        predicted = self.filter.predicted_box(float(gap))
+        self.last_detections = self._detector_for(predicted).detect(frame.image)
         if self.zoom is not None:
             from agent.vision.roi_zoom import merge, wants_zoom, zoom_detect
 
-            predicted = self.filter.predicted_box(float(gap))
             if wants_zoom(predicted, self.zoom):
                 centre = ((predicted[0] + predicted[2]) / 2 / scale, (predicted[1] + predicted[3]) / 2 / scale)
                 zoomed = zoom_detect(self.detector, frame.image, centre, self.zoom)

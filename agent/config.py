@@ -55,7 +55,7 @@ def add_env_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def env_config_from_args(args: argparse.Namespace, url: str) -> EnvConfig:
-    size = None if args.connect or args.source != "vision" else getattr(args, "camera_size", None)
+    size = started_camera_size(args)
     return EnvConfig(
         camera_aspect=4.0 / 3.0 if size is None else size[0] / size[1],  # the ground truth's frustum
         url=url,
@@ -72,6 +72,14 @@ def env_config_from_args(args: argparse.Namespace, url: str) -> EnvConfig:
         altitude_floor=AltitudeFloor(min_m=args.min_altitude),
         reward=RewardConfig(max_steps=args.max_steps),
     )
+
+
+def started_camera_size(args: argparse.Namespace) -> tuple[int, int] | None:
+    """The camera of the SITL a vision run starts for itself (--camera-size); None with --connect
+    or in tracker mode."""
+    if args.connect or args.source != "vision":
+        return None
+    return getattr(args, "camera_size", None)
 
 
 def vision_detector_input(args: argparse.Namespace) -> tuple[int, int] | None:
@@ -110,9 +118,9 @@ def open_env(args: argparse.Namespace, run_dir: Path | None = None, config: EnvC
             stack.callback(tmp.cleanup)
             run_dir = Path(tmp.name)
         state_dir, log_path = run_dir / "sitl-state", run_dir / "sitl.log"
-        camera_size = getattr(args, "camera_size", None) if camera == "frames" else None
-        sitl = SitlProcess(SitlOptions(instance=args.instance, camera=camera, camera_size=camera_size, mission=args.mission,
-                                       extra=list(args.sitl_arg), log_path=log_path, state_dir=state_dir,
+        sitl = SitlProcess(SitlOptions(instance=args.instance, camera=camera, camera_size=started_camera_size(args),
+                                       mission=args.mission, extra=list(args.sitl_arg), log_path=log_path,
+                                       state_dir=state_dir,
                                        tlog=args.tlog, lockstep=getattr(args, "lockstep", True)))  # replay --realtime: free
         url = sitl.url
     cfg = config or env_config_from_args(args, url)

@@ -136,9 +136,7 @@ def _eval(args: argparse.Namespace) -> int:
         kw = {} if args.score_threshold is None else {"score_threshold": args.score_threshold}
         det = YoloOnnxDetector(args.yolo, **kw)
     else:
-        from agent.vision.cnn_detector import CnnDetector
-
-        from agent.vision.cnn_detector import parse_input_size
+        from agent.vision.cnn_detector import CnnDetector, parse_input_size
 
         kw = {} if args.max_detections is None else {"max_detections": args.max_detections}
         try:
