@@ -35,6 +35,7 @@ class SitlOptions:
     lockstep: bool = True
     camera: str = "tracker"  # off | frames | tracker
     camera_size: tuple[int, int] | None = None  # frames: --camera-width/--camera-height (None: the SITL's 320x240)
+    camera_fps: float | None = None  # frames: --camera-fps (None: the SITL's 15)
     mission: str | None = None
     extra: list[str] = field(default_factory=list)
     log_path: Path | None = None
@@ -59,6 +60,8 @@ class SitlProcess:
         cmd = [sys.executable, "-m", "chase", "sitl", "-I", str(o.instance), "--camera", o.camera]
         if o.camera_size is not None:
             cmd += ["--camera-width", str(o.camera_size[0]), "--camera-height", str(o.camera_size[1])]
+        if o.camera_fps is not None:
+            cmd += ["--camera-fps", f"{o.camera_fps:g}"]
         if o.lockstep:
             cmd.append("--lockstep")
         if o.mission:

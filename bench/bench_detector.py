@@ -69,7 +69,7 @@ def main() -> int:
         cv_det._net.forward()
 
     rows = {
-        "preprocess only (letterbox + blobFromImage)": rate(cv_det.preprocess, frames, args.seconds),
+        "preprocess only (letterbox + image_blob)": rate(cv_det.preprocess, frames, args.seconds),
         "decode only (peaks + NMS)": rate(lambda _i: centernet_decode.decode(out, 4, cv_det.score_threshold), frames, args.seconds),
         "network: torch eager (BN unfused)": rate(torch_net(eager), frames, args.seconds),
         "network: torch, BN folded": rate(torch_net(fused), frames, args.seconds),
@@ -84,7 +84,7 @@ def main() -> int:
         big = [rng.integers(0, 256, (size[1], size[0], 3), dtype=np.uint8) for _ in range(8)]
         det = CnnDetector(args.weights, backend="opencv", input_size=size)
         rows[f"detect(): OpenCV DNN, {size[0]}x{size[1]} input and frame"] = rate(det.detect, big, args.seconds)
-    base_pre = rows["preprocess only (letterbox + blobFromImage)"][0]
+    base_pre = rows["preprocess only (letterbox + image_blob)"][0]
     base_eager = rows["network: torch eager (BN unfused)"][0]
     import os
 

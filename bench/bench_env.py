@@ -78,6 +78,8 @@ def main() -> int:
     p.add_argument("--camera-size", type=detector_input_arg, default=VISION_CAMERA_SIZE, metavar="WxH",
                    help="vision: the SITL camera's resolution, and the detector's input (default 640x480, "
                         "as chase eval --source vision)")
+    p.add_argument("--camera-fps", type=float, default=None,
+                   help="vision: the SITL camera's frames per simulated second (default: the SITL's 15)")
     args = p.parse_args()
     logging.basicConfig(level=logging.WARNING)
     cfg = EnvConfig(source=args.source, control_period_s=args.control_period, reward=RewardConfig(max_steps=750),
@@ -99,6 +101,7 @@ def main() -> int:
         inst = args.instance if args.instance is not None else random.randint(30, 90)
         sitl = SitlProcess(SitlOptions(instance=inst, camera="frames" if args.source == "vision" else "tracker",
                                        camera_size=args.camera_size if args.source == "vision" else None,
+                                       camera_fps=args.camera_fps if args.source == "vision" else None,
                                        mission=str(PAPER_MISSION), state_dir=Path(f"/tmp/bench-env-I{inst}"),
                                        log_path=Path(f"/tmp/bench-env-I{inst}/sitl.log")))
         cfg.url = sitl.url
@@ -121,7 +124,8 @@ def main() -> int:
     if args.source == "vision":
         st = env.source.receiver.stats
         size = "x".join(map(str, args.camera_size)) if not args.connect else "the camera's"
-        peer += f", {size} frames, detector {args.detector or 'shipped'}, {st.completed} frames ({st.lost} lost)"
+        fps = f" at {args.camera_fps:g} fps" if args.camera_fps else ""
+        peer += f", {size} frames{fps}, detector {args.detector or 'shipped'}, {st.completed} frames ({st.lost} lost)"
     print(f"{args.source:8s} via {peer}: {r['steps']} steps in {r['wall_s']:.2f} s = {r['steps_per_s']:.0f} steps/s "
           f"({r['sim_x_realtime']:.0f}x real time at {args.control_period * 1000:.0f} ms/step, "
           f"agent process CPU {r['agent_cpu_ms']:.2f} ms/step of which policy {r['act_ms']:.2f}, "

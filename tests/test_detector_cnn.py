@@ -125,6 +125,21 @@ def test_input_sizes_off_the_stride_are_refused(exported, size) -> None:
         CnnDetector(path, input_size=size)
 
 
+@pytest.mark.parametrize("shape", [(240, 320, 3), (480, 640, 3), (7, 5, 3)])
+def test_image_blob_equals_opencvs_blob(shape) -> None:
+    """The networks' input: the same values, layout and dtype as cv2.dnn.blobFromImage(rgb, 1/255)."""
+    import cv2
+
+    from agent.vision.boxes import image_blob
+
+    rgb = np.random.default_rng(1).integers(0, 256, shape, dtype=np.uint8)
+    ours = image_blob(rgb)
+    ref = cv2.dnn.blobFromImage(rgb, 1.0 / 255.0, swapRB=False, crop=False)
+    assert ours.dtype == np.float32 and ours.shape == ref.shape == (1, 3, shape[0], shape[1])
+    assert ours.flags["C_CONTIGUOUS"]
+    np.testing.assert_array_equal(ours, ref)
+
+
 def test_parse_input_size() -> None:
     assert parse_input_size("640x480") == (640, 480)
     assert parse_input_size("480X352") == (480, 352)

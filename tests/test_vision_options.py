@@ -31,6 +31,9 @@ def test_a_started_sitl_gets_the_camera_size_and_the_detector_runs_at_it() -> No
     w, h = cmd.index("--camera-width"), cmd.index("--camera-height")
     assert (cmd[w + 1], cmd[h + 1]) == ("640", "480")
     assert "--camera-width" not in SitlProcess(SitlOptions(camera="frames")).command()
+    fps = SitlProcess(SitlOptions(camera="frames", camera_fps=10.0)).command()
+    assert fps[fps.index("--camera-fps") + 1] == "10"
+    assert "--camera-fps" not in cmd
 
 
 def test_connect_leaves_the_detector_at_the_models_size_unless_told() -> None:

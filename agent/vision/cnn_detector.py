@@ -12,7 +12,7 @@ import cv2
 import numpy as np
 
 from agent.vision import centernet_decode
-from agent.vision.boxes import Letterbox, letterbox
+from agent.vision.boxes import Letterbox, image_blob, letterbox
 from agent.vision.types import Detection, validate_image
 
 log = logging.getLogger(__name__)
@@ -111,9 +111,7 @@ class CnnDetector:
 
     def preprocess(self, image: np.ndarray) -> tuple[np.ndarray, Letterbox]:
         fitted, lb = letterbox(image, self.info.width, self.info.height)
-        # HWC uint8 -> NCHW float32 in 0..1, one native pass; channels stay RGB as in training
-        blob = cv2.dnn.blobFromImage(fitted, 1.0 / 255.0, swapRB=False, crop=False)
-        return blob, lb
+        return image_blob(fitted), lb  # channels stay RGB as in training
 
     def _forward_opencv(self, blob: np.ndarray) -> np.ndarray:
         self._net.setInput(blob)

@@ -16,7 +16,7 @@ from typing import Literal
 import cv2
 import numpy as np
 
-from agent.vision.boxes import letterbox, nms
+from agent.vision.boxes import image_blob, letterbox, nms
 from agent.vision.types import Detection, validate_image
 
 Layout = Literal["auto", "v5", "v8"]
@@ -109,7 +109,7 @@ class YoloOnnxDetector:
     def detect(self, image: np.ndarray) -> list[Detection]:
         image = validate_image(image)
         fitted, lb = letterbox(image, *self.input_size)
-        self._net.setInput(cv2.dnn.blobFromImage(fitted, 1.0 / 255.0, swapRB=False, crop=False))
+        self._net.setInput(image_blob(fitted))
         out = self._net.forward()
         if self.layout == "auto":
             self.layout = detect_layout(out.shape)  # fixed by the first frame
