@@ -164,12 +164,16 @@ def main() -> int:
     renderer = ChaseRenderer(SceneConfig(seed=args.seed))
     render = render_sequence if args.motion == "pixel" else render_turning_sequence
     base = BoxFilterConfig()
+    # the filter before 2026-12-17 night: no long coast, size extrapolated, a fixed size-blind floor
+    before = replace(base, long_coast=base.max_coast, coast_velocity_decay=1.0, hold_size_when_coasting=False,
+                     floor_size_ratio=1e9, floor_growth_per_miss=0.0)
     # name: (filter config, ego-motion warp)
     variants = {"default, no ego-motion": (base, False), "coast 10": (replace(base, max_coast=10), False),
                 "no gate": (replace(base, gate_chi2=1e9), False),
                 "no gate floor": (replace(base, gate_floor_px=0.0), False),
                 "ego-motion (vision default)": (base, True),
-                "ego-motion, coast 10": (replace(base, max_coast=10), True)}
+                "ego-motion, coast 10": (replace(base, max_coast=10), True),
+                "ego-motion, the filter before 12-17 night": (before, True)}
     results: dict[str, dict] = {}
     for condition, (miss, fa) in {"detector as is": (0.0, 0.0), f"+ misses {args.miss} / false alarms {args.fa}": (args.miss, args.fa)}.items():
         truths, raw, filt = [], [], {k: [] for k in variants}

@@ -22,7 +22,7 @@ def test_no_detection_no_track() -> None:
 
 
 def test_tracks_a_moving_box_and_coasts_through_misses() -> None:
-    f = BoxFilter(BoxFilterConfig(max_coast=5))
+    f = BoxFilter(BoxFilterConfig(max_coast=5, coast_velocity_decay=1.0))  # the plain constant-velocity model
     vx, vy = 3.0, -1.5  # px per frame
     for k in range(20):
         out = f.update([_det(50 + vx * k, 150 + vy * k)])
@@ -44,6 +44,44 @@ def test_track_dropped_after_max_coast() -> None:
     assert f.update([]) is not None
     assert f.update([]) is None
     assert not f.active
+
+
+def test_a_long_tracked_box_coasts_longer_than_a_new_one() -> None:
+    """An intruder followed for a while and then gone (behind a tree crown) is kept for ``long_coast``
+    frames; a track of a few detections (a flicker, often clutter) only for ``max_coast``."""
+    cfg = BoxFilterConfig(max_coast=3, long_coast=8, long_coast_hits=10)
+
+    def coasted_frames(hits: int) -> int:
+        f = BoxFilter(cfg)
+        for _ in range(hits):
+            f.update([_det(100, 100)])
+        n = 0
+        while f.update([]) is not None:
+            n += 1
+        return n
+
+    assert coasted_frames(4) == 3
+    assert coasted_frames(9) == 3
+    assert coasted_frames(10) == 8
+
+
+def test_coasting_holds_the_size_and_slows_the_centre() -> None:
+    """A growing, moving box, then misses: the size stays at its last estimate (extrapolated growth or
+    shrink would tell the policy the intruder came near or went away) and the centre's velocity decays."""
+    f = BoxFilter(BoxFilterConfig(coast_velocity_decay=0.5))
+    for k in range(20):
+        f.update([_det(50 + 4.0 * k, 100, w=10 + 1.0 * k, h=8 + 0.8 * k)])
+    last = f.update([_det(130, 100, w=30, h=24)])
+    widths, centres = [], []
+    for _ in range(4):
+        out = f.update([])
+        widths.append(out.box_px[2] - out.box_px[0])
+        centres.append(0.5 * (out.box_px[0] + out.box_px[2]))
+    assert widths[-1] == pytest.approx(widths[0])  # held after the first miss
+    assert widths[0] == pytest.approx(last.box_px[2] - last.box_px[0], abs=1.5)
+    steps = np.diff([0.5 * (last.box_px[0] + last.box_px[2])] + centres)
+    assert steps[0] > 3.0  # the first prediction uses the full velocity (~4 px/frame)
+    assert steps[1] == pytest.approx(0.5 * steps[0], rel=0.05) and steps[2] == pytest.approx(0.25 * steps[0], rel=0.05)
 
 
 def test_gating_ignores_a_far_false_alarm_and_picks_the_consistent_detection() -> None:
@@ -117,3 +155,33 @@ def test_gate_floor_keeps_a_small_box_the_camera_swung_away() -> None:
     assert track(replace(BoxFilterConfig(), gate_floor_px=0.0)).update(jump).coasted is True
     far = [Detection((200.0, 100.0, 205.0, 104.0), 0.8)]
     assert track(BoxFilterConfig()).update(far).coasted is True
+
+
+def test_gate_floor_takes_only_a_detection_of_about_the_tracks_size() -> None:
+    """The intruder (16 px) missed for a frame and a 3 px clutter speck 20 px away: not the intruder."""
+    def track() -> BoxFilter:
+        f = BoxFilter()
+        for _ in range(10):
+            f.update([_det(100, 100, w=16, h=12)])
+        return f
+
+    speck = _det(120, 100, w=3, h=2)
+    assert track().update([speck]).coasted is True
+    out = track().update([_det(120, 100, w=12, h=9)])  # a plausible size: the floor follows it
+    assert out.coasted is False and 0.5 * (out.box_px[0] + out.box_px[2]) > 108  # pulled towards it
+
+
+def test_gate_floor_widens_while_coasting() -> None:
+    """With ``floor_growth_per_miss`` (off by default), a track that coasted for a few frames takes back
+    a detection farther from its prediction."""
+    def coasted(misses: int) -> BoxFilter:
+        f = BoxFilter(BoxFilterConfig(coast_velocity_decay=1.0, floor_growth_per_miss=0.5))
+        for _ in range(20):
+            f.update([_det(100, 100, w=16, h=12)])
+        for _ in range(misses):
+            f.update([])
+        return f
+
+    far = [_det(160, 100, w=16, h=12)]  # 60 px: beyond the 40 px floor of a fresh track
+    assert coasted(0).update(far).coasted is True
+    assert coasted(2).update(far).coasted is False  # 40 px x (1 + 0.5 x 2) = 80 px

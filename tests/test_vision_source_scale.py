@@ -62,8 +62,14 @@ def test_scale_helpers() -> None:
 def test_a_big_tracked_box_goes_through_the_near_detector() -> None:
     """A larger detector input misses near intruders: once the track expects a box wider than
     near_box_px (320-px-wide pixels), the frame goes through the near detector instead."""
-    small, big = (0.48, 0.48, 0.52, 0.52), (0.35, 0.35, 0.65, 0.65)  # 12.8 px and 96 px wide at 320
-    script = [small] * 4 + [big] * 6 + [small] * 6
+    def box(width_px: float) -> tuple[float, float, float, float]:  # centred, width in 320-px-wide pixels
+        half = width_px / 320 / 2
+        return (0.5 - half, 0.5 - half, 0.5 + half, 0.5 + half)
+
+    # an intruder coming near and going away again, 1.25x a frame (the filter's floor takes only
+    # detections of about the track's size)
+    widths = [12.8] * 4 + [16, 20, 25, 31, 39, 49, 61, 76, 76, 61, 49, 39, 31, 25, 20, 16] + [12.8] * 4
+    script = [box(w) for w in widths]
     main_det, near_det = ScriptedIntruder(script), ScriptedIntruder(script)
     source = VisionSource(main_det, near_detector=near_det, ego_motion=None)
     used = []
@@ -74,9 +80,9 @@ def test_a_big_tracked_box_goes_through_the_near_detector() -> None:
         main_det.calls = near_det.calls = i
         source.box()
         used.append("near" if source.near_passes > before else "main")
-    assert used[:5] == ["main"] * 5  # no track yet, then small boxes: the main (larger-input) detector
-    assert used[5:10] == ["near"] * 5  # the track has grown past 32 px: the near detector
-    assert used[-3:] == ["main"] * 3  # back to small: the main one again
+    assert used[:8] == ["main"] * 8  # no track yet, then small boxes: the main (larger-input) detector
+    assert used[9:16] == ["near"] * 7  # the track has grown past 32 px: the near detector
+    assert used[-6:] == ["main"] * 6  # back to small: the main one again
     assert VisionSource(main_det, ego_motion=None).near_detector is None
 
 

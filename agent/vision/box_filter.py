@@ -3,13 +3,16 @@
 State [cx, cy, w, h, vcx, vcy, vw, vh] in pixels and pixels per frame. It
 - smooths detector jitter (measurement noise proportional to the box size: a 5 px box jitters by a
   fraction of a pixel, a 100 px one by several),
-- bridges short misses by predicting ("coasting") for up to ``max_coast`` frames, then drops the track,
+- bridges short misses by predicting ("coasting") for up to ``max_coast`` frames (``long_coast`` for a
+  track matched ``long_coast_hits`` times: an intruder behind a tree crown), then drops the track;
+  while coasting the size is held and the centre's velocity decays,
 - rejects implausible jumps: a detection whose Mahalanobis distance to the prediction exceeds the
   gate, and whose centre is farther than ``gate_floor_px`` from the predicted one, is ignored
   (treated as a miss), so one false alarm elsewhere in the image does not yank the box; after the
   track is dropped the next detection starts a new one. The floor matters for small boxes: their
   covariance gate is a few pixels, and without it the filter coasted away from a 5 px intruder the
-  chaser's own yaw had moved 20-40 px, while the detector still had it,
+  chaser's own yaw had moved 20-40 px, while the detector still had it. The floor admits only a
+  detection of about the track's size, and widens while the track coasts,
 - does not lock onto a false alarm: a track that has not yet been confirmed by a second matched
   detection (``confirm_hits``) is replaced at once by a detection outside its gate (measured in the
   vision chase: a first-frame false alarm on the grass held the box for 5 frames while the true
@@ -47,6 +50,25 @@ class BoxFilterConfig:
     # intruder 10-40 px a frame (90 deg/s at 15 fps is ~21 px at 320 px / 90 deg). Measured in the
     # vision chase (seed 2026 eps 1-10): 0 -> 40 px raised the truly-in-view share 64 -> 75 %.
     gate_floor_px: float = 40.0
+    # ... but only for a detection of about the track's size (geometric mean of w and h within this
+    # factor): the vision chase, seed 2026 episodes 23 and 29, had the intruder missed for one
+    # frame and a 3 px clutter speck 20 px from it taken in its place (16 px), then coasted away
+    # from the intruder's true detections. With floor_growth_per_miss the floor widens by that share
+    # per coasted frame (up to floor_growth_max times). Off: in the chase (episodes 1-60) 0.5 kept the
+    # policy's own box alive more often (53 against 49 of 60) but on the intruder less (34 against 38).
+    floor_size_ratio: float = 2.0
+    floor_growth_per_miss: float = 0.0
+    floor_growth_max: float = 3.0
+    # A track that has been matched this often is an intruder, not a flicker: when it vanishes it
+    # is most often behind a tree crown (the vision chase, seed 2026 episodes 1-30: 5 of 13 losses
+    # began with the intruder hidden for 5-20 frames), so it coasts up to ``long_coast`` frames.
+    long_coast_hits: int = 15
+    long_coast: int = 15
+    # per frame while coasting: the centre's velocity decays (a miss says nothing about a turn);
+    # the size's velocity is dropped at the first miss (extrapolated over a few frames it shrank a
+    # 16 px box to nothing, which the policy read as "far away": full speed ahead)
+    coast_velocity_decay: float = 0.9
+    hold_size_when_coasting: bool = True
 
 
 @dataclass(frozen=True)
@@ -112,10 +134,18 @@ class BoxFilter:
         return float(y @ np.linalg.solve(S, y))
 
     def _near(self, det: Detection) -> bool:
-        if self.config.gate_floor_px <= 0:
+        """Inside the pixel floor: near the predicted centre (a floor that widens while the track
+        coasts) and of about the track's size (a clutter speck next to a missed intruder is not it)."""
+        c = self.config
+        if c.gate_floor_px <= 0:
             return False
         cx, cy = det.center
-        return math.hypot(cx - self.x[0], cy - self.x[1]) <= self.config.gate_floor_px
+        floor = c.gate_floor_px * min(1.0 + c.floor_growth_per_miss * self.misses, c.floor_growth_max)
+        if math.hypot(cx - self.x[0], cy - self.x[1]) > floor:
+            return False
+        z = _measurement(det)
+        size = math.sqrt(max(z[2], c.min_size) * max(z[3], c.min_size))
+        return 1.0 / c.floor_size_ratio <= size / self._scale() <= c.floor_size_ratio
 
     def _correct(self, det: Detection) -> None:
         z = _measurement(det)
@@ -165,12 +195,19 @@ class BoxFilter:
             # an unconfirmed track (one detection so far) is as likely the false alarm: follow the new one
             return self._start_on_best(dets)
         self.misses += 1
-        if self.misses > self.config.max_coast:
+        if self.misses > self._coast_limit():
             self.reset()
             # the old track is gone: the best detection now starts a new one
             return self._start_on_best(dets) if dets else None
         self.score *= 0.8
+        self.x[4:6] *= self.config.coast_velocity_decay ** dt
+        if self.config.hold_size_when_coasting:
+            self.x[6:8] = 0.0
         return self.output(coasted=True)
+
+    def _coast_limit(self) -> int:
+        c = self.config
+        return max(c.max_coast, c.long_coast) if self.hits >= c.long_coast_hits else c.max_coast
 
     def _start_on_best(self, dets: list[Detection]) -> FilteredBox:
         self._start(max(dets, key=lambda d: d.score))
