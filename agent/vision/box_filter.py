@@ -54,14 +54,14 @@ class BoxFilterConfig:
     # factor): the vision chase, seed 2026 episodes 23 and 29, had the intruder missed for one
     # frame and a 3 px clutter speck 20 px from it taken in its place (16 px), then coasted away
     # from the intruder's true detections. With floor_growth_per_miss the floor widens by that share
-    # per coasted frame (up to floor_growth_max times). Off: in the chase (episodes 1-60) 0.5 kept the
-    # policy's own box alive more often (53 against 49 of 60) but on the intruder less (34 against 38).
+    # per coasted frame (up to floor_growth_max times). Off: in the chase (episodes 1-60) 0.5 held the
+    # intruder less (34 of 60 tracked by the truth against 40 without; its own box 53 against 52).
     floor_size_ratio: float = 2.0
     floor_growth_per_miss: float = 0.0
     floor_growth_max: float = 3.0
     # A track that has been matched this often is an intruder, not a flicker: when it vanishes it
-    # is most often behind a tree crown (the vision chase, seed 2026 episodes 1-30: 5 of 13 losses
-    # began with the intruder hidden for 5-20 frames), so it coasts up to ``long_coast`` frames.
+    # is most often behind a tree crown (the vision chase, seed 2026 episodes 1-60: 13 of 29 losses
+    # began with the intruder hidden, `chase losses`), so it coasts up to ``long_coast`` frames.
     long_coast_hits: int = 15
     long_coast: int = 15
     # per frame while coasting: the centre's velocity decays (a miss says nothing about a turn);
