@@ -60,6 +60,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--lost-steps", type=int, default=d.lost_steps, help="steps out of view that lose it")
     parser.add_argument("--window", type=int, default=d.window, help="steps before a loss read for its cause")
     parser.add_argument("--close-m", type=float, default=d.close_m, help="a loss nearer than this is a close pass")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 class OcclusionProbe:
@@ -132,16 +133,18 @@ def loss_cause(before: list[str], distance_m: float | None, s: LossSettings = Lo
     return "other"
 
 
-def analyse(rows: list[dict[str, Any]], probe: OcclusionProbe | None,
-            s: LossSettings = LossSettings()) -> tuple[collections.Counter, list[dict[str, Any]]]:
+def analyse(rows: list[dict[str, Any]], probe: OcclusionProbe | None, s: LossSettings = LossSettings(),
+            progress: bool = False) -> tuple[collections.Counter, list[dict[str, Any]]]:
     """(step class counts, one dict per lost episode) for the rows of an eval_steps.csv."""
+    from tqdm import tqdm
+
     episodes: dict[int, list[dict[str, Any]]] = collections.defaultdict(list)
     for row in rows:
         episodes[int(float(row["episode"]))].append(row)
     full_length = max((len(v) for v in episodes.values()), default=0)
     counts: collections.Counter = collections.Counter()
     losses = []
-    for episode, steps in sorted(episodes.items()):
+    for episode, steps in tqdm(sorted(episodes.items()), desc="episodes", unit="ep", disable=not progress):
         steps.sort(key=lambda r: int(float(r["step"])))
         classes = [classify_step(r, probe, s) for r in steps]
         counts.update(classes)
@@ -165,6 +168,9 @@ def analyse(rows: list[dict[str, Any]], probe: OcclusionProbe | None,
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.lost_steps < 1 or args.window < 1 or not args.on_radius > 0 or not args.close_m >= 0:
+        log.error("--lost-steps and --window must be >= 1, --on-radius > 0 and --close-m >= 0")
+        return 2
     path = Path(args.run) / EVAL_STEPS_CSV
     if not path.is_file():
         log.error("no %s in %s: run `chase eval --source vision --out %s` first", EVAL_STEPS_CSV, args.run, args.run)
@@ -176,7 +182,7 @@ def run(args: argparse.Namespace) -> int:
         log.error("%s lacks the columns %s (written by chase eval since 2026-12-17)", path, sorted(missing))
         return 1
     s = LossSettings(on_radius=args.on_radius, lost_steps=args.lost_steps, window=args.window, close_m=args.close_m)
-    counts, losses = analyse(rows, OcclusionProbe(args.scene_seed), s)
+    counts, losses = analyse(rows, OcclusionProbe(args.scene_seed), s, progress=not args.no_progress)
     out = Path(args.run) / LOSSES_CSV
     out.unlink(missing_ok=True)  # CsvLogger appends: a second analysis replaces the first
     with CsvLogger(out, LOSS_COLUMNS) as writer:

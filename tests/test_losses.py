@@ -93,6 +93,7 @@ def test_a_folder_without_the_step_log_is_a_clear_error(tmp_path, caplog) -> Non
         f.write("episode,step,in_view\n1,1,1\n")
     assert main(["losses", str(tmp_path)]) == 1
     assert "lacks the columns" in caplog.text
+    assert main(["losses", str(tmp_path), "--lost-steps", "0"]) == 2
 
 
 @pytest.mark.parametrize("value", ["", "nan", "x"])

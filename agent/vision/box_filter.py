@@ -12,7 +12,7 @@ State [cx, cy, w, h, vcx, vcy, vw, vh] in pixels and pixels per frame. It
   track is dropped the next detection starts a new one. The floor matters for small boxes: their
   covariance gate is a few pixels, and without it the filter coasted away from a 5 px intruder the
   chaser's own yaw had moved 20-40 px, while the detector still had it. The floor admits only a
-  detection of about the track's size, and widens while the track coasts,
+  detection of about the track's size (and can widen while the track coasts: off by default),
 - does not lock onto a false alarm: a track that has not yet been confirmed by a second matched
   detection (``confirm_hits``) is replaced at once by a detection outside its gate (measured in the
   vision chase: a first-frame false alarm on the grass held the box for 5 frames while the true
