@@ -15,6 +15,9 @@ the vehicle reads (``vehicle.add_listener``) and are asked for the box once per 
   ``near_detector`` (the detector at its trained 320x240 when ``detector`` runs at a larger input),
   a frame whose track expects a box wider or taller than ``near_box_px`` (in 320-px-wide pixels)
   goes through the near one instead: a larger input finds far intruders but misses near ones.
+  With ``weak_threshold`` the detector's pass also returns up to ``weak_candidates`` more boxes
+  scoring above that (below its own threshold, or above it past its box count), which only steer a
+  track the filter already follows while it coasts (``BoxFilter.update(weak=)``).
 
 A box is used for at most ``max_age_steps`` steps without a fresh report; after that it is "not
 in view" (a camera that stopped talking must not freeze the last box into the observation).
@@ -114,6 +117,8 @@ FILTER_WIDTH_PX = 320.0
 # Above this (320-px-wide pixels: an intruder nearer than ~3 m) a 640x480 input misses it (held-out
 # chase views, 0-2 m: recall 0.54 at 640x480, 0.99 at 320x240) and the near detector takes over.
 NEAR_BOX_PX = 32.0
+# The low threshold of the box filter's second association (None: off; see agent/vision/box_filter.py).
+WEAK_THRESHOLD: float | None = None
 
 
 def filter_scale(frame: Frame) -> float:
@@ -132,12 +137,15 @@ class VisionSource:
     def __init__(self, detector: Any, *, camera_sysid: int = 1, camera_compid: int = CAMERA_COMPID,
                  jpg_quality: int = DEFAULT_JPEG_QUALITY, max_age_steps: int = 1, box_filter: Any = None,
                  zoom: Any = None, ego_motion: EgoMotionConfig | None = EgoMotionConfig(),
-                 near_detector: Any = None, near_box_px: float = NEAR_BOX_PX) -> None:
+                 near_detector: Any = None, near_box_px: float = NEAR_BOX_PX,
+                 weak_threshold: float | None = None, weak_candidates: int = 5) -> None:
         from agent.vision.box_filter import BoxFilter  # vision pieces only when frames are used
 
         self.detector = detector
         self.near_detector = near_detector  # None: ``detector`` for every frame
         self.near_box_px = near_box_px
+        self.weak_threshold = weak_threshold  # None: the detector's own threshold only
+        self.weak_candidates = weak_candidates
         self.near_passes = 0
         self.zoom = zoom  # an agent.vision.roi_zoom.ZoomConfig, or None: the full-frame pass only
         self.ego_motion = ego_motion  # None: the filter sees raw pixel motion
@@ -154,6 +162,7 @@ class VisionSource:
         self.frames_processed = 0
         self.last_frame: Frame | None = None
         self.last_detections: list = []
+        self.last_weak: list = []  # this frame's boxes below the detector's threshold (weak_threshold)
 
     def attach(self, vehicle: Any) -> None:
         vehicle.add_listener(self.receiver.handle)
@@ -196,6 +205,19 @@ class VisionSource:
         self.near_passes += 1
         return self.near_detector
 
+    def _detect(self, detector: Any, image: Any) -> tuple[list, list]:
+        """(detections, weak ones): one pass; the weak only when asked for and the detector can
+        lower its threshold for a call (``detect(image, score_threshold=, max_detections=)``)."""
+        threshold = getattr(detector, "score_threshold", None)
+        if self.weak_threshold is None or threshold is None or self.weak_threshold >= threshold:
+            return detector.detect(image), []
+        count = int(getattr(detector, "max_detections", 1))
+        candidates = detector.detect(image, score_threshold=self.weak_threshold,
+                                     max_detections=count + self.weak_candidates)
+        # best first: the first ``count`` above the threshold are what a plain pass returns
+        strong = [d for d in candidates if d.score > threshold][:count]
+        return strong, [d for d in candidates if d not in strong][:self.weak_candidates]
+
     def box(self) -> Box | None:
         frames = self.receiver.pop_frames()
         if not frames:
@@ -211,7 +233,7 @@ class VisionSource:
             self._compensate_ego_motion(frame)
         scale = filter_scale(frame)
         predicted = self.filter.predicted_box(float(gap))
-        self.last_detections = self._detector_for(predicted).detect(frame.image)
+        self.last_detections, self.last_weak = self._detect(self._detector_for(predicted), frame.image)
         if self.zoom is not None:
             from agent.vision.roi_zoom import merge, wants_zoom, zoom_detect
 
@@ -220,7 +242,8 @@ class VisionSource:
                 zoomed = zoom_detect(self.detector, frame.image, centre, self.zoom)
                 self.last_detections = merge(self.last_detections, zoomed, self.zoom.merge_iou)
                 self.zoomed_passes += 1
-        filtered = self.filter.update([scaled_detection(d, scale) for d in self.last_detections], dt=float(gap))
+        filtered = self.filter.update([scaled_detection(d, scale) for d in self.last_detections], dt=float(gap),
+                                      weak=[scaled_detection(d, scale) for d in self.last_weak])
         self.frames_processed += 1
         self._age = 0
         self._box = (None if filtered is None

@@ -17,7 +17,7 @@ from agent.action import ActionScale, AltitudeFloor, min_altitude_arg
 from agent.env import ChaseEnv, EnvConfig
 from agent.reward import RewardConfig
 from agent.sitl_process import PAPER_MISSION, SitlOptions, SitlProcess
-from agent.vision_args import add_camera_size_argument, add_vision_arguments
+from agent.vision_args import add_camera_size_argument, add_vision_arguments, weak_threshold_or_none
 
 log = logging.getLogger(__name__)
 
@@ -64,6 +64,7 @@ def env_config_from_args(args: argparse.Namespace, url: str) -> EnvConfig:
         detector_weights=args.detector,
         detector_input=vision_detector_input(args),
         detector_threshold=args.detector_threshold,
+        weak_threshold=weak_threshold_or_none(args.weak_threshold),
         jpg_quality=args.jpeg_quality,
         roi_zoom=args.roi_zoom,
         ego_motion=not args.no_ego_motion,

@@ -29,7 +29,7 @@ import numpy as np
 
 from agent import mavlink_numbers as wc
 from agent.action import ACTION_DIM, ActionScale, AltitudeFloor, clip_action, scale_action
-from agent.boxsource import BoxSource, TrackerSource, VisionSource
+from agent.boxsource import WEAK_THRESHOLD, BoxSource, TrackerSource, VisionSource
 from agent.frames import DEFAULT_JPEG_QUALITY
 from agent.kinematics import image_position, in_camera_view
 from agent.observation import HISTORY, STEP_SIZE, ObservationBuilder, observation_bounds
@@ -60,6 +60,7 @@ class EnvConfig:
     detector_weights: str | None = None  # vision: None = the shipped detector
     detector_input: tuple[int, int] | None = None  # vision: detector input WxH (None: the model's, 320x240)
     detector_threshold: float | None = None  # vision: None = the model's tuned one (0.5 at a larger input)
+    weak_threshold: float | None = WEAK_THRESHOLD  # vision: low threshold of the box filter's second association (None: off)
     roi_zoom: float = 0.0  # vision: zoom of a second detector pass around a small tracked box (0: none)
     ego_motion: bool = True  # vision: turn the box filter's track by the camera's rotation between frames
     camera_sysid: int = wc.CHASER_SYSID
@@ -113,7 +114,7 @@ def make_source(cfg: EnvConfig, detector: Any = None) -> BoxSource:
     return VisionSource(detector, near_detector=near_detector,
                         camera_sysid=cfg.camera_sysid, camera_compid=cfg.camera_compid,
                         jpg_quality=cfg.jpg_quality, max_age_steps=cfg.max_box_age_steps,
-                        zoom=zoom_from_factor(cfg.roi_zoom),
+                        zoom=zoom_from_factor(cfg.roi_zoom), weak_threshold=cfg.weak_threshold,
                         ego_motion=EgoMotionConfig(cfg.camera_hfov_deg, cfg.camera_mount_pitch_deg)
                         if cfg.ego_motion else None)
 

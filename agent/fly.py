@@ -28,7 +28,7 @@ from agent.action import ActionScale, AltitudeFloor, min_altitude_arg, scale_act
 from agent.boxsource import TrackerSource, VisionSource
 from agent.observation import ObservationBuilder
 from agent.vehicle import MavlinkVehicle, VehicleConfig, VehicleError, VehicleTimeout, mode_name
-from agent.vision_args import add_vision_arguments
+from agent.vision_args import add_vision_arguments, weak_threshold_or_none
 
 log = logging.getLogger(__name__)
 
@@ -163,7 +163,8 @@ def run(args: argparse.Namespace) -> int:
                 return EXIT_REFUSED
             source = VisionSource(detector, camera_sysid=camera_sysid or 1, camera_compid=args.camera_compid,
                                   jpg_quality=args.jpeg_quality, zoom=zoom, ego_motion=ego,
-                                  near_detector=near_detector)
+                                  near_detector=near_detector,
+                                  weak_threshold=weak_threshold_or_none(args.weak_threshold))
         try:
             if camera_sysid is None and args.sysid is not None:
                 _retarget_camera(source, args.sysid)

@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import argparse
 
+from agent.boxsource import WEAK_THRESHOLD
 from agent.frames import DEFAULT_JPEG_QUALITY
 
 # The camera a vision run asks of a SITL it starts, and the detector's input for it. Against 320x240
 # (the camera's own default and the size the detector was trained at), episodes 1-30 of
 # `chase eval --source vision --seed 2026` went from 6 to 16 tracked by the truth (README).
 VISION_CAMERA_SIZE = (640, 480)
+# The low threshold of the box filter's second association (0: off).
+DEFAULT_WEAK_THRESHOLD = WEAK_THRESHOLD or 0.0
 
 
 def add_vision_arguments(group: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
@@ -24,6 +27,10 @@ def add_vision_arguments(group: argparse.ArgumentParser | argparse._ArgumentGrou
     group.add_argument("--detector-threshold", type=score_threshold_arg, default=None, metavar="T",
                        help="vision: the detector's score threshold (default: the model's tuned one at its own "
                             "input size, 0.5 at a larger input; see agent/vision/MODEL_CARD.md)")
+    group.add_argument("--weak-threshold", type=weak_threshold_arg, default=DEFAULT_WEAK_THRESHOLD, metavar="T",
+                       help="vision: boxes scoring between T and the detector's threshold steer the box filter's "
+                            "track while it coasts, never renew or start one (after ByteTrack's second association; "
+                            f"default {DEFAULT_WEAK_THRESHOLD}, 0: off; see agent/vision/box_filter.py)")
 
 
 def add_camera_size_argument(group: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
@@ -46,6 +53,17 @@ def score_threshold_arg(text: str) -> float:
     if not 0.0 < value < 1.0:
         raise argparse.ArgumentTypeError(f"score threshold must be in (0, 1), got {text}")
     return value
+
+
+def weak_threshold_arg(text: str) -> float:
+    value = float(text)
+    if not 0.0 <= value < 1.0:
+        raise argparse.ArgumentTypeError(f"weak threshold must be in [0, 1) (0: off), got {text}")
+    return value
+
+
+def weak_threshold_or_none(value: float) -> float | None:
+    return value if value > 0 else None
 
 
 def detector_input_arg(text: str) -> tuple[int, int]:

@@ -101,6 +101,10 @@ def test_exported_yolo_model_decodes_to_known_boxes(tmp_path, layout, tensor) ->
         np.testing.assert_allclose(d.box_px, box, atol=1e-3)
         assert d.score == pytest.approx(score, abs=1e-5)
         assert got_cls == cls
+    # one call may ask for weaker or fewer boxes (the box filter's weak association) without
+    # changing the detector's own settings
+    assert [round(d.score, 2) for d in det.detect(image, score_threshold=0.1)] == [0.9, 0.6, 0.15]
+    assert len(det.detect(image, max_detections=1)) == 1 and len(det.detect(image)) == len(KNOWN)
 
 
 def test_decode_yolo_class_filter_and_threshold() -> None:

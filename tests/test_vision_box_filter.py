@@ -185,3 +185,54 @@ def test_gate_floor_widens_while_coasting() -> None:
     far = [_det(160, 100, w=16, h=12)]  # 60 px: beyond the 40 px floor of a fresh track
     assert coasted(0).update(far).coasted is True
     assert coasted(2).update(far).coasted is False  # 40 px x (1 + 0.5 x 2) = 80 px
+
+
+def test_weak_detections_steer_a_coasting_track_but_do_not_renew_it() -> None:
+    """After ByteTrack's second association: a detection below the detector's threshold inside the
+    gate steers a confirmed track while it coasts; only a strong one renews it."""
+    f = BoxFilter(BoxFilterConfig(max_coast=4, long_coast_hits=100, coast_velocity_decay=0.5))
+    for _ in range(5):
+        f.update([_det(100, 100)])  # a still intruder: no velocity to coast along
+    for k in range(1, 5):  # it moves off, seen only weakly: the box follows it
+        out = f.update([], weak=[_det(100 + 4 * k, 100, score=0.3)])
+        assert out is not None and out.coasted and out.misses == k
+        assert (out.box_px[0] + out.box_px[2]) / 2 > 100 + 4 * k - 3.0
+    assert f.hits == 5 and f.weak_matches == 4 and f.score == pytest.approx(0.3)
+    assert f.update([], weak=[_det(120, 100, score=0.3)]) is None  # coast limit: weak ones alone end it
+    g = BoxFilter(BoxFilterConfig(max_coast=4, long_coast_hits=100))
+    for _ in range(5):
+        g.update([_det(100, 100)])
+    for k in range(1, 4):
+        g.update([], weak=[_det(100 + 4 * k, 100, score=0.3)])
+    out = g.update([_det(116, 100)])  # a strong one renews it
+    assert not out.coasted and out.misses == 0 and g.hits == 6
+
+
+def test_weak_detections_never_start_or_steal_a_track() -> None:
+    f = BoxFilter(BoxFilterConfig(max_coast=1))
+    assert f.update([], weak=[_det(100, 100, score=0.3)]) is None and not f.active
+    f.update([_det(100, 100)])  # one strong detection: not confirmed yet
+    f.update([], weak=[_det(104, 100, score=0.3)])
+    assert f.weak_matches == 0  # an unconfirmed track is as likely a false alarm: weak ones do not steer it
+    g = BoxFilter(BoxFilterConfig(max_coast=2))
+    for _ in range(5):
+        g.update([_det(100, 100)])
+    # a weak box far outside the gate, or of another size near it, is clutter
+    assert g.update([], weak=[_det(250, 180, score=0.45)]).coasted
+    g.update([], weak=[_det(104, 100, w=60, h=50, score=0.45)])
+    assert g.weak_matches == 0
+    # the pixel floor is for strong ones: a weak box of the track's size 20 px off does not pull it
+    h = BoxFilter(BoxFilterConfig(max_coast=3))
+    for _ in range(5):
+        h.update([_det(100, 100)])
+    h.update([], weak=[_det(120, 100, score=0.45)])
+    assert h.weak_matches == 0
+    assert not h.update([_det(120, 100)]).coasted  # where a strong one is taken
+
+
+def test_a_strong_detection_goes_before_a_weak_one() -> None:
+    f = BoxFilter()
+    for _ in range(5):
+        f.update([_det(100, 100)])
+    out = f.update([_det(104, 100, score=0.8)], weak=[_det(100, 100, score=0.3)])
+    assert f.weak_matches == 0 and out.score == pytest.approx(0.8)

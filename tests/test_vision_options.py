@@ -43,6 +43,17 @@ def test_connect_leaves_the_detector_at_the_models_size_unless_told() -> None:
     assert vision_detector_input(_args("--camera-size", "320x240")) == (320, 240)
 
 
+def test_the_weak_threshold_reaches_the_vision_source() -> None:
+    from agent.boxsource import WEAK_THRESHOLD
+    from agent.env import make_source
+
+    url = "udpin:127.0.0.1:14550"
+    assert env_config_from_args(_args("--source", "vision"), url).weak_threshold == WEAK_THRESHOLD
+    assert env_config_from_args(_args("--source", "vision", "--weak-threshold", "0"), url).weak_threshold is None
+    cfg = env_config_from_args(_args("--source", "vision", "--weak-threshold", "0.3"), url)
+    assert cfg.weak_threshold == 0.3 and make_source(cfg).weak_threshold == 0.3
+
+
 def test_the_larger_input_gets_its_own_threshold_and_a_near_detector() -> None:
     main, near = detector_pair(None, (640, 480))
     assert main.score_threshold == near.score_threshold == LARGE_INPUT_SCORE_THRESHOLD
@@ -55,6 +66,7 @@ def test_the_larger_input_gets_its_own_threshold_and_a_near_detector() -> None:
 @pytest.mark.parametrize("argv", [
     ("--camera-size", "650x480"), ("--camera-size", "640"), ("--detector-input", "0x0"),
     ("--detector-threshold", "1.5"), ("--detector-threshold", "0"), ("--jpeg-quality", "101"),
+    ("--weak-threshold", "-0.1"), ("--weak-threshold", "1"),
 ])
 def test_bad_vision_options_are_refused(argv, capsys) -> None:
     with pytest.raises(SystemExit):

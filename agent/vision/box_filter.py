@@ -17,6 +17,14 @@ State [cx, cy, w, h, vcx, vcy, vw, vh] in pixels and pixels per frame. It
   detection (``confirm_hits``) is replaced at once by a detection outside its gate (measured in the
   vision chase: a first-frame false alarm on the grass held the box for 5 frames while the true
   detections were gated out),
+- can take weak detections second (after ByteTrack's low-score association, Zhang et al. 2022):
+  when no detection above the detector's threshold matches a confirmed track, one below it
+  (``weak``, down to the caller's low threshold) inside the covariance gate steers the coasting
+  track. It stays a coast: weak boxes never renew the track (the coast limit still ends it), start
+  or replace one, and do not use the pixel floor. Both were measured worse: a weak match renewing
+  the track held it on a weak-scoring tree for whole episodes, one taken through the floor pulled a
+  coasting track onto clutter 20 px off. Even so the vision chase held the intruder less with weak
+  boxes (agent/vision/MODEL_CARD.md), so the vision source passes none by default,
 - can be told the camera's own rotation (``apply_warp`` before ``update``), so its velocity models
   the intruder's motion, not the chaser's yaw.
 """
@@ -75,8 +83,8 @@ class BoxFilterConfig:
 class FilteredBox:
     box_px: Box
     score: float  # the matched detection's score, decayed while coasting
-    coasted: bool  # True when no detection was matched this frame
-    misses: int  # consecutive frames without a matched detection
+    coasted: bool  # True when no strong detection was matched this frame (a weak one may have steered it)
+    misses: int  # consecutive frames without a matched strong detection
 
 
 class BoxFilter:
@@ -89,6 +97,7 @@ class BoxFilter:
         self.P: np.ndarray | None = None
         self.misses = 0
         self.hits = 0  # matched detections of the current track, the one that started it included
+        self.weak_matches = 0  # weak detections that steered the current track's coasts (not in ``hits``)
         self.score = 0.0
 
     @property
@@ -124,6 +133,7 @@ class BoxFilter:
         self.P[4:, 4:] = np.eye(4) * self.config.init_vel_std**2
         self.misses = 0
         self.hits = 1
+        self.weak_matches = 0
         self.score = det.score
 
     def mahalanobis2(self, det: Detection) -> float:
@@ -147,15 +157,25 @@ class BoxFilter:
         size = math.sqrt(max(z[2], c.min_size) * max(z[3], c.min_size))
         return 1.0 / c.floor_size_ratio <= size / self._scale() <= c.floor_size_ratio
 
-    def _correct(self, det: Detection) -> None:
+    def _correct(self, det: Detection, weak: bool = False) -> None:
         z = _measurement(det)
         S = _H @ self.P @ _H.T + self._R(self._scale())
         K = self.P @ _H.T @ np.linalg.inv(S)
         self.x = self.x + K @ (z - _H @ self.x)
         self.P = (np.eye(8) - K @ _H) @ self.P
-        self.misses = 0
-        self.hits += 1
+        if weak:  # steers the coast; only a strong detection renews the track
+            self.weak_matches += 1
+        else:
+            self.misses = 0
+            self.hits += 1
         self.score = det.score
+
+    def _gated(self, dets: list[Detection], floor: bool = True) -> Detection | None:
+        """The detection nearest the prediction among those in the gate (or, with ``floor``, the
+        pixel floor), or None."""
+        gated = [(self.mahalanobis2(d), d) for d in dets]
+        gated = [(m, d) for m, d in gated if m <= self.config.gate_chi2 or (floor and self._near(d))]
+        return min(gated, key=lambda md: md[0])[1] if gated else None
 
     # -- public --------------------------------------------------------------------------------
     def apply_warp(self, warp: Callable[[float, float], tuple[float, float] | None]) -> None:
@@ -177,8 +197,11 @@ class BoxFilter:
         w, h = max(w, self.config.min_size), max(h, self.config.min_size)
         return (float(cx - w / 2), float(cy - h / 2), float(cx + w / 2), float(cy + h / 2))
 
-    def update(self, detections: list[Detection] | Detection | None, dt: float = 1.0) -> FilteredBox | None:
-        """Feed one frame's detections (any number, or None); return the filtered box or None."""
+    def update(self, detections: list[Detection] | Detection | None, dt: float = 1.0,
+               weak: list[Detection] | None = None) -> FilteredBox | None:
+        """Feed one frame's detections (any number, or None) and, optionally, the frame's weak ones
+        (below the detector's threshold: they only steer a coasting confirmed track); return the
+        filtered box or None."""
         if isinstance(detections, Detection):
             dets = [detections]
         else:
@@ -186,10 +209,9 @@ class BoxFilter:
         if self.x is None:
             return self._start_on_best(dets) if dets else None
         self._predict(dt)
-        gated = [(self.mahalanobis2(d), d) for d in dets]
-        gated = [(m, d) for m, d in gated if m <= self.config.gate_chi2 or self._near(d)]
-        if gated:
-            self._correct(min(gated, key=lambda md: md[0])[1])
+        matched = self._gated(dets)
+        if matched is not None:
+            self._correct(matched)
             return self.output(coasted=False)
         if dets and self.hits < self.config.confirm_hits:
             # an unconfirmed track (one detection so far) is as likely the false alarm: follow the new one
@@ -199,6 +221,11 @@ class BoxFilter:
             self.reset()
             # the old track is gone: the best detection now starts a new one
             return self._start_on_best(dets) if dets else None
+        if weak and self.hits >= self.config.confirm_hits:
+            matched = self._gated(list(weak), floor=False)
+            if matched is not None:
+                self._correct(matched, weak=True)
+                return self.output(coasted=True)
         self.score *= 0.8
         self.x[4:6] *= self.config.coast_velocity_decay ** dt
         if self.config.hold_size_when_coasting:

@@ -128,12 +128,16 @@ class CnnDetector:
         blob, _ = self.preprocess(validate_image(image))
         return self._forward(blob)
 
-    def detect(self, image: np.ndarray) -> list[Detection]:
+    def detect(self, image: np.ndarray, *, score_threshold: float | None = None,
+               max_detections: int | None = None) -> list[Detection]:
+        """Boxes best first; ``score_threshold`` / ``max_detections`` override the detector's own for
+        this call (the box filter's second, low-score association asks for weaker candidates)."""
         image = validate_image(image)
         blob, lb = self.preprocess(image)
         out = self._forward(blob)
         boxes, scores = centernet_decode.decode(
-            out, self.info.stride, self.score_threshold, self.nms_iou, self.max_detections
+            out, self.info.stride, self.score_threshold if score_threshold is None else score_threshold,
+            self.nms_iou, self.max_detections if max_detections is None else max_detections,
         )
         if len(boxes) == 0:
             return []

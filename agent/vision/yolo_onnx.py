@@ -106,17 +106,21 @@ class YoloOnnxDetector:
         self._net = cv2.dnn.readNetFromONNX(str(self.path))
         self.last_class_ids: np.ndarray = np.zeros(0, dtype=np.int64)
 
-    def detect(self, image: np.ndarray) -> list[Detection]:
+    def detect(self, image: np.ndarray, *, score_threshold: float | None = None,
+               max_detections: int | None = None) -> list[Detection]:
+        """Boxes best first; the keywords override the detector's own threshold and count for this call."""
         image = validate_image(image)
+        threshold = self.score_threshold if score_threshold is None else score_threshold
+        count = self.max_detections if max_detections is None else max_detections
         fitted, lb = letterbox(image, *self.input_size)
         self._net.setInput(image_blob(fitted))
         out = self._net.forward()
         if self.layout == "auto":
             self.layout = detect_layout(out.shape)  # fixed by the first frame
-        boxes, scores, cls = decode_yolo(out, self.layout, self.score_threshold, self.class_ids)
+        boxes, scores, cls = decode_yolo(out, self.layout, threshold, self.class_ids)
         # per-class NMS as Ultralytics does: shift each class's boxes apart so they never overlap
         shifted = boxes if self.agnostic_nms else boxes + (cls[:, None] * 8192.0)
-        keep = nms(shifted, scores, self.nms_iou, self.max_detections)
+        keep = nms(shifted, scores, self.nms_iou, count)
         boxes, scores, self.last_class_ids = lb.to_image(boxes[keep]), scores[keep], cls[keep]
         h, w = image.shape[:2]
         boxes[:, [0, 2]] = boxes[:, [0, 2]].clip(0, w)
