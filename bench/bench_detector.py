@@ -1,4 +1,4 @@
-"""Detector frames/s at 320x240 on ONE CPU core: OpenCV DNN vs torch, full detect() and parts.
+"""Detector frames/s at 320x240 on ONE CPU core: ONNX Runtime vs OpenCV DNN vs torch, full detect() and parts.
 
     python bench/bench_detector.py [--weights agent/weights/detector.onnx] [--seconds 3] [--input 640x480 ...]
 
@@ -50,6 +50,7 @@ def main() -> int:
 
     cv_det = CnnDetector(args.weights, backend="opencv")
     th_det = CnnDetector(args.weights, backend="torch")
+    ort_det = CnnDetector(args.weights, backend="onnxruntime", threads=1)
     ckpt = torch.load(args.weights.with_suffix(".pt"), map_location="cpu", weights_only=True)
     eager = TinyCenterNet(NetConfig(**ckpt["net"]))
     eager.load_state_dict(ckpt["state_dict"])
@@ -74,22 +75,28 @@ def main() -> int:
         "network: torch eager (BN unfused)": rate(torch_net(eager), frames, args.seconds),
         "network: torch, BN folded": rate(torch_net(fused), frames, args.seconds),
         "network: OpenCV DNN": rate(cv_net, frames, args.seconds),
+        "network: ONNX Runtime": rate(lambda _i: ort_det._forward_ort(blob), frames, args.seconds),
         "detect(): torch backend": rate(th_det.detect, frames, args.seconds),
-        "detect(): OpenCV DNN backend (shipped)": rate(cv_det.detect, frames, args.seconds),
+        "detect(): OpenCV DNN backend": rate(cv_det.detect, frames, args.seconds),
+        "detect(): ONNX Runtime backend (the default)": rate(ort_det.detect, frames, args.seconds),
     }
     for spec in args.input or ["640x480"]:
         size = parse_input_size(None if spec == "none" else spec)
         if size is None:
             continue
         big = [rng.integers(0, 256, (size[1], size[0], 3), dtype=np.uint8) for _ in range(8)]
-        det = CnnDetector(args.weights, backend="opencv", input_size=size)
-        rows[f"detect(): OpenCV DNN, {size[0]}x{size[1]} input and frame"] = rate(det.detect, big, args.seconds)
+        for backend, label in (("opencv", "OpenCV DNN"), ("onnxruntime", "ONNX Runtime")):
+            det = CnnDetector(args.weights, backend=backend, input_size=size)
+            rows[f"detect(): {label}, {size[0]}x{size[1]} input and frame"] = rate(det.detect, big, args.seconds)
     base_pre = rows["preprocess only (letterbox + image_blob)"][0]
     base_eager = rows["network: torch eager (BN unfused)"][0]
     import os
 
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores (shared machines: figures drop under load)")
-    print(f"detector {args.weights.name}, 320x240 unless the row says, one core (torch threads 1, cv2 threads 1), cv2 {cv2.__version__}, torch {torch.__version__}")
+    import onnxruntime
+
+    print(f"detector {args.weights.name}, 320x240 unless the row says, one core (torch, cv2 and onnxruntime threads 1), "
+          f"cv2 {cv2.__version__}, torch {torch.__version__}, onnxruntime {onnxruntime.__version__}")
     print(f"{'what':<46} {'frames/s':>9} {'ms':>7} {'x eager torch':>14} {'share of preprocess rate':>25} {'per CPU s':>10}")
     for name, (fps, cpu_fps) in rows.items():
         print(f"{name:<46} {fps:>9.0f} {1e3 / fps:>7.2f} {fps / base_eager:>14.2f} {fps / base_pre:>25.3f} {cpu_fps:>10.0f}")

@@ -60,17 +60,26 @@ def test_fused_model_matches(exported) -> None:
         np.testing.assert_allclose(fuse_for_inference(model)(x).numpy(), model(x).numpy(), atol=1e-4)
 
 
-def test_opencv_and_torch_backends_agree(exported) -> None:
+@pytest.mark.parametrize("backend", ["opencv", "onnxruntime"])
+def test_onnx_backends_and_torch_agree(exported, backend) -> None:
     _, path = exported
     image = np.random.default_rng(1).integers(0, 256, (240, 320, 3), dtype=np.uint8)
-    cv_det = CnnDetector(path, backend="opencv", score_threshold=0.0)
+    onnx_det = CnnDetector(path, backend=backend, score_threshold=0.0)
     th_det = CnnDetector(path, backend="torch", score_threshold=0.0)
-    assert isinstance(cv_det, Detector)
-    np.testing.assert_allclose(cv_det.raw(image), th_det.raw(image), atol=1e-4)
-    a, b = cv_det.detect(image), th_det.detect(image)
+    assert isinstance(onnx_det, Detector) and onnx_det.backend == backend
+    np.testing.assert_allclose(onnx_det.raw(image), th_det.raw(image), atol=1e-4)
+    a, b = onnx_det.detect(image), th_det.detect(image)
     assert len(a) == len(b)
     for da, db in zip(a, b):
         np.testing.assert_allclose(da.box_px, db.box_px, atol=1e-2)
+
+
+def test_auto_backend_is_onnxruntime_when_installed(exported) -> None:
+    pytest.importorskip("onnxruntime")
+    _, path = exported
+    assert CnnDetector(path).backend == "onnxruntime"
+    with pytest.raises(ValueError, match="threads"):
+        CnnDetector(path, backend="onnxruntime", threads=0)
 
 
 @pytest.mark.parametrize(
@@ -113,6 +122,9 @@ def test_input_size_runs_the_net_at_that_size(exported) -> None:
     assert native.raw(image).shape == (5, 480 // STRIDE, 640 // STRIDE)  # no letterbox down to 320x240
     torch_out = CnnDetector(path, backend="torch", input_size=(640, 480)).raw(image)
     np.testing.assert_allclose(native.raw(image), torch_out, atol=2e-4)
+    for backend in ("opencv", "onnxruntime"):  # one ONNX file, any input size, on every backend
+        other = CnnDetector(path, backend=backend, input_size=(640, 480)).raw(image)
+        np.testing.assert_allclose(other, torch_out, atol=2e-4)
     assert CnnDetector(path).raw(image).shape == (5, 240 // STRIDE, 320 // STRIDE)
     for d in native.detect(image):
         assert 0 <= d.box_px[0] <= d.box_px[2] <= 640 and 0 <= d.box_px[1] <= d.box_px[3] <= 480

@@ -26,7 +26,7 @@ def test_shipped_weights_are_in_the_package_and_small() -> None:
     assert 0.0 < info["score_threshold"] < 1.0
 
 
-@pytest.mark.parametrize("backend", ["opencv", "torch"])
+@pytest.mark.parametrize("backend", ["onnxruntime", "opencv", "torch"])
 def test_shipped_detector_loads_and_ignores_a_blank_sky(backend: str) -> None:
     det = CnnDetector(backend=backend)
     assert isinstance(det, Detector)

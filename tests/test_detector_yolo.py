@@ -86,11 +86,13 @@ def test_layout_detection() -> None:
         detect_layout((25200, 85, 1, 1))
 
 
+@pytest.mark.parametrize("backend", ["onnxruntime", "opencv"])
 @pytest.mark.parametrize("layout,tensor", [("v5", _v5_tensor()), ("v8", _v8_tensor())])
-def test_exported_yolo_model_decodes_to_known_boxes(tmp_path, layout, tensor) -> None:
+def test_exported_yolo_model_decodes_to_known_boxes(tmp_path, layout, tensor, backend) -> None:
     path = tmp_path / f"yolo_{layout}.onnx"
     _export(ConstantHead(tensor), path)
-    det = YoloOnnxDetector(path)  # layout and input size read from the file
+    det = YoloOnnxDetector(path, backend=backend)  # layout and input size read from the file
+    assert det.backend == backend
     assert det.input_size == (NET, NET)
     image = np.zeros((480, 640, 3), np.uint8)  # letterboxed: scale 0.5, 40 px bars top and bottom
     dets = det.detect(image)
@@ -123,6 +125,8 @@ def test_yolo_detector_rejects_bad_images(tmp_path) -> None:
         det.detect(np.zeros((0, 0, 3), np.uint8))
     with pytest.raises(ValueError, match="uint8"):
         det.detect(np.zeros((240, 320, 3), np.float32))
+    with pytest.raises(ValueError, match="backend"):
+        YoloOnnxDetector(path, backend="tensorrt")
 
 
 def test_missing_model_file(tmp_path) -> None:

@@ -35,7 +35,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     e.add_argument("--split", default="all", help="train, val, test or all (default: all; use a held-out set)")
     e.add_argument("--weights", type=Path, default=None, help="detector.onnx (default: the shipped one)")
     e.add_argument("--yolo", type=Path, default=None, help="score a YOLOv5/v8 ONNX export instead")
-    e.add_argument("--backend", choices=("opencv", "torch"), default="opencv")
+    e.add_argument("--backend", choices=("auto", "onnxruntime", "opencv", "torch"), default="auto",
+                   help="inference backend (default auto: onnxruntime when installed, else opencv)")
     e.add_argument("--score-threshold", type=float, default=None)
     e.add_argument("--input", default=None, metavar="WxH",
                    help="run the detector at this input size (multiples of 16; default: the model's, 320x240), "

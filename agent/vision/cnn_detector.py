@@ -1,4 +1,5 @@
-"""The shipped intruder detector: the tiny CenterNet, run through OpenCV DNN (measured fastest) or torch."""
+"""The shipped intruder detector: the tiny CenterNet, run through ONNX Runtime (measured fastest),
+OpenCV DNN or torch."""
 
 from __future__ import annotations
 
@@ -69,16 +70,21 @@ class CnnDetector:
     """Single-class detector; ``detect(rgb)`` returns at most ``max_detections`` boxes, best first
     (default from the sidecar JSON: 1, the single intruder the chase is about).
 
-    backend "opencv" runs the ONNX file through cv2.dnn; "torch" runs the .pt checkpoint beside it
-    with BatchNorm folded (both measured by bench/bench_detector.py; OpenCV DNN is ~2x faster on one
-    core because torch's depthwise convolutions are slow at these sizes).
+    backend "onnxruntime" runs the ONNX file through ONNX Runtime on ``threads`` CPU threads (its
+    height and width made symbolic, so one session serves any input size); "opencv" through cv2.dnn;
+    "torch" runs the .pt checkpoint beside it with BatchNorm folded; "auto" (default) is
+    onnxruntime when it is installed, else opencv. Measured by bench/bench_detector.py on one core:
+    ONNX Runtime ~2x faster than OpenCV DNN (2026-12-17: forward 2.4-3.2 vs 5.7-6.3 ms at 320x240,
+    10.3 vs 18.3 ms at 640x480), OpenCV DNN ~2x faster than torch (torch's depthwise convolutions
+    are slow at these sizes). The three agree to ~3e-6 on the raw map.
     """
 
     def __init__(
         self,
         weights: str | Path | None = None,
         *,
-        backend: str = "opencv",
+        backend: str = "auto",
+        threads: int = 1,
         score_threshold: float | None = None,
         nms_iou: float = 0.5,
         max_detections: int | None = None,
@@ -99,19 +105,28 @@ class CnnDetector:
         self.score_threshold = self.info.score_threshold if score_threshold is None else float(score_threshold)
         self.nms_iou = nms_iou
         self.max_detections = self.info.max_detections if max_detections is None else int(max_detections)
+        if backend == "auto":
+            backend = "onnxruntime" if _have_onnxruntime() else "opencv"
         self.backend = backend
-        if backend == "opencv":
+        if backend == "onnxruntime":
+            self._session = _ort_session(path, threads)
+            self._input_name = self._session.get_inputs()[0].name
+            self._forward = self._forward_ort
+        elif backend == "opencv":
             self._net = cv2.dnn.readNetFromONNX(str(path))
             self._forward = self._forward_opencv
         elif backend == "torch":
             self._torch_model = _load_torch(path.with_suffix(".pt"))
             self._forward = self._forward_torch
         else:
-            raise ValueError(f"backend must be 'opencv' or 'torch', got {backend!r}")
+            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
 
     def preprocess(self, image: np.ndarray) -> tuple[np.ndarray, Letterbox]:
         fitted, lb = letterbox(image, self.info.width, self.info.height)
         return image_blob(fitted), lb  # channels stay RGB as in training
+
+    def _forward_ort(self, blob: np.ndarray) -> np.ndarray:
+        return self._session.run(None, {self._input_name: blob})[0][0]
 
     def _forward_opencv(self, blob: np.ndarray) -> np.ndarray:
         self._net.setInput(blob)
@@ -146,6 +161,37 @@ class CnnDetector:
         boxes[:, [0, 2]] = boxes[:, [0, 2]].clip(0, w)
         boxes[:, [1, 3]] = boxes[:, [1, 3]].clip(0, h)
         return [Detection(tuple(float(v) for v in b), float(s)) for b, s in zip(boxes, scores)]
+
+
+BACKENDS = ("auto", "onnxruntime", "opencv", "torch")
+
+
+def _have_onnxruntime() -> bool:
+    try:
+        import onnxruntime  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _ort_session(path: Path, threads: int, symbolic_hw: bool = True):
+    """An ONNX Runtime CPU session for the model; with ``symbolic_hw`` its input's height and width
+    made symbolic (the export fixes them at the training size; the net is fully convolutional)."""
+    import onnx
+    import onnxruntime as ort
+
+    if threads < 1:
+        raise ValueError(f"threads must be >= 1, got {threads}")
+    model = onnx.load(str(path))
+    for value in list(model.graph.input) + list(model.graph.output) if symbolic_hw else []:
+        dims = value.type.tensor_type.shape.dim
+        if len(dims) == 4:
+            dims[2].dim_param, dims[3].dim_param = "height", "width"
+    options = ort.SessionOptions()
+    options.intra_op_num_threads = threads  # one core by default: the SITL and the agent share the rest
+    options.inter_op_num_threads = 1
+    options.log_severity_level = 3
+    return ort.InferenceSession(model.SerializeToString(), options, providers=["CPUExecutionProvider"])
 
 
 def _load_torch(pt_path: Path):

@@ -5,7 +5,7 @@ Layouts (auto-detected from the output shape):
   score = objectness * best class score.
 - v8: (1, 4 + nc, N) columns [cx, cy, w, h, class scores...], e.g. 1 x 84 x 8400; no objectness.
 Boxes are in letterboxed network-input pixels; they are mapped back to the image and NMS'd
-(cv2.dnn.NMSBoxes).
+(cv2.dnn.NMSBoxes). Runs through ONNX Runtime when it is installed (``backend="auto"``), else OpenCV DNN.
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ import cv2
 import numpy as np
 
 from agent.vision.boxes import image_blob, letterbox, nms
+from agent.vision.cnn_detector import _have_onnxruntime, _ort_session
 from agent.vision.types import Detection, validate_image
 
 Layout = Literal["auto", "v5", "v8"]
@@ -90,6 +91,8 @@ class YoloOnnxDetector:
         max_detections: int = 100,
         class_ids: tuple[int, ...] | None = None,
         agnostic_nms: bool = False,
+        backend: str = "auto",
+        threads: int = 1,
     ):
         self.agnostic_nms = agnostic_nms
         self.path = Path(path)
@@ -103,8 +106,22 @@ class YoloOnnxDetector:
         self.nms_iou = nms_iou
         self.max_detections = max_detections
         self.class_ids = class_ids
-        self._net = cv2.dnn.readNetFromONNX(str(self.path))
+        if backend == "auto":
+            backend = "onnxruntime" if _have_onnxruntime() else "opencv"
+        if backend == "onnxruntime":
+            self._session = _ort_session(self.path, threads, symbolic_hw=False)  # the export's own input
+            self._forward = lambda blob: self._session.run(None, {self._session.get_inputs()[0].name: blob})[0]
+        elif backend == "opencv":
+            self._net = cv2.dnn.readNetFromONNX(str(self.path))
+            self._forward = self._forward_opencv
+        else:
+            raise ValueError(f"backend must be 'auto', 'onnxruntime' or 'opencv', got {backend!r}")
+        self.backend = backend
         self.last_class_ids: np.ndarray = np.zeros(0, dtype=np.int64)
+
+    def _forward_opencv(self, blob: np.ndarray) -> np.ndarray:
+        self._net.setInput(blob)
+        return self._net.forward()
 
     def detect(self, image: np.ndarray, *, score_threshold: float | None = None,
                max_detections: int | None = None) -> list[Detection]:
@@ -113,8 +130,7 @@ class YoloOnnxDetector:
         threshold = self.score_threshold if score_threshold is None else score_threshold
         count = self.max_detections if max_detections is None else max_detections
         fitted, lb = letterbox(image, *self.input_size)
-        self._net.setInput(image_blob(fitted))
-        out = self._net.forward()
+        out = self._forward(image_blob(fitted))
         if self.layout == "auto":
             self.layout = detect_layout(out.shape)  # fixed by the first frame
         boxes, scores, cls = decode_yolo(out, self.layout, threshold, self.class_ids)
