@@ -14,6 +14,7 @@ import numpy as np
 
 from agent.vision import centernet_decode
 from agent.vision.boxes import Letterbox, image_blob, letterbox
+from agent.vision.onnx_runtime import ort_forward, resolve_backend
 from agent.vision.types import Detection, validate_image
 
 log = logging.getLogger(__name__)
@@ -105,12 +106,10 @@ class CnnDetector:
         self.score_threshold = self.info.score_threshold if score_threshold is None else float(score_threshold)
         self.nms_iou = nms_iou
         self.max_detections = self.info.max_detections if max_detections is None else int(max_detections)
-        if backend == "auto":
-            backend = "onnxruntime" if _have_onnxruntime() else "opencv"
+        backend = resolve_backend(backend)
         self.backend = backend
         if backend == "onnxruntime":
-            self._session = _ort_session(path, threads)
-            self._input_name = self._session.get_inputs()[0].name
+            self._ort = ort_forward(path, threads)
             self._forward = self._forward_ort
         elif backend == "opencv":
             self._net = cv2.dnn.readNetFromONNX(str(path))
@@ -126,7 +125,7 @@ class CnnDetector:
         return image_blob(fitted), lb  # channels stay RGB as in training
 
     def _forward_ort(self, blob: np.ndarray) -> np.ndarray:
-        return self._session.run(None, {self._input_name: blob})[0][0]
+        return self._ort(blob)[0]
 
     def _forward_opencv(self, blob: np.ndarray) -> np.ndarray:
         self._net.setInput(blob)
@@ -164,34 +163,6 @@ class CnnDetector:
 
 
 BACKENDS = ("auto", "onnxruntime", "opencv", "torch")
-
-
-def _have_onnxruntime() -> bool:
-    try:
-        import onnxruntime  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
-def _ort_session(path: Path, threads: int, symbolic_hw: bool = True):
-    """An ONNX Runtime CPU session for the model; with ``symbolic_hw`` its input's height and width
-    made symbolic (the export fixes them at the training size; the net is fully convolutional)."""
-    import onnx
-    import onnxruntime as ort
-
-    if threads < 1:
-        raise ValueError(f"threads must be >= 1, got {threads}")
-    model = onnx.load(str(path))
-    for value in list(model.graph.input) + list(model.graph.output) if symbolic_hw else []:
-        dims = value.type.tensor_type.shape.dim
-        if len(dims) == 4:
-            dims[2].dim_param, dims[3].dim_param = "height", "width"
-    options = ort.SessionOptions()
-    options.intra_op_num_threads = threads  # one core by default: the SITL and the agent share the rest
-    options.inter_op_num_threads = 1
-    options.log_severity_level = 3
-    return ort.InferenceSession(model.SerializeToString(), options, providers=["CPUExecutionProvider"])
 
 
 def _load_torch(pt_path: Path):

@@ -17,7 +17,7 @@ import cv2
 import numpy as np
 
 from agent.vision.boxes import image_blob, letterbox, nms
-from agent.vision.cnn_detector import _have_onnxruntime, _ort_session
+from agent.vision.onnx_runtime import ort_forward, resolve_backend
 from agent.vision.types import Detection, validate_image
 
 Layout = Literal["auto", "v5", "v8"]
@@ -106,11 +106,9 @@ class YoloOnnxDetector:
         self.nms_iou = nms_iou
         self.max_detections = max_detections
         self.class_ids = class_ids
-        if backend == "auto":
-            backend = "onnxruntime" if _have_onnxruntime() else "opencv"
+        backend = resolve_backend(backend)
         if backend == "onnxruntime":
-            self._session = _ort_session(self.path, threads, symbolic_hw=False)  # the export's own input
-            self._forward = lambda blob: self._session.run(None, {self._session.get_inputs()[0].name: blob})[0]
+            self._forward = ort_forward(self.path, threads, symbolic_hw=False)  # the export's own input
         elif backend == "opencv":
             self._net = cv2.dnn.readNetFromONNX(str(self.path))
             self._forward = self._forward_opencv
