@@ -236,3 +236,31 @@ def test_a_strong_detection_goes_before_a_weak_one() -> None:
         f.update([_det(100, 100)])
     out = f.update([_det(104, 100, score=0.8)], weak=[_det(100, 100, score=0.3)])
     assert f.weak_matches == 0 and out.score == pytest.approx(0.8)
+
+
+def test_report_hits_keeps_a_one_frame_false_alarm_from_the_policy() -> None:
+    """With ``report_hits=2`` a track is reported from its second matched detection on: a flicker
+    elsewhere in the image (then coasting for ``max_coast`` frames) never becomes the box."""
+    f = BoxFilter(BoxFilterConfig(report_hits=2, max_coast=5))
+    assert f.update([_det(280, 40)]) is None  # one false alarm: a tentative track, not reported
+    assert f.active
+    for _ in range(5):
+        assert f.update([]) is None  # it coasts silently, then goes
+    assert f.update([]) is None and not f.active
+    # a real intruder: reported from the second detection, and through its coasts once confirmed
+    assert f.update([_det(100, 100)]) is None
+    out = f.update([_det(101, 100)])
+    assert out is not None and not out.coasted and f.hits == 2
+    out = f.update([])
+    assert out is not None and out.coasted
+    # the default reports at once, as before
+    assert BoxFilter().update([_det(280, 40)]) is not None
+
+
+def test_report_hits_confirms_across_a_missed_frame() -> None:
+    """A tentative track coasts (silently) and is confirmed by the next detection in its gate."""
+    f = BoxFilter(BoxFilterConfig(report_hits=2))
+    assert f.update([_det(100, 100)]) is None
+    assert f.update([]) is None
+    out = f.update([_det(102, 101)])
+    assert out is not None and iou(out.box_px, _det(102, 101).box_px) > 0.8

@@ -47,6 +47,13 @@ class BoxFilterConfig:
     max_coast: int = 5  # frames predicted without a matched detection before the track is dropped
     gate_chi2: float = 16.0  # squared Mahalanobis gate on (cx, cy, w, h); chi2(4) 99.7 % ~ 16
     confirm_hits: int = 2  # matched detections (the first included) before an out-of-gate one is ignored
+    # matched detections (the first included) before a track is reported at all, so a one-frame
+    # false alarm, coasted for ``max_coast`` frames, never reaches the policy (the vision chase,
+    # seed 2026 episodes 1-100: of the new boxes while the intruder was in view 140 were off it,
+    # 38 of those for one control step). Off (1): at 2, episodes 1-60 tracked 32 by the truth
+    # against 34, truly in view level (0.861 / 0.860); it removes the flickers, not the persistent
+    # clutter the lost episodes turned to
+    report_hits: int = 1
     meas_rel: float = 0.08  # measurement std as a fraction of the box size (plus meas_abs px)
     meas_abs: float = 0.5
     accel_rel: float = 0.02  # process (acceleration) std per frame, fraction of box size (plus accel_abs px)
@@ -212,7 +219,7 @@ class BoxFilter:
         matched = self._gated(dets)
         if matched is not None:
             self._correct(matched)
-            return self.output(coasted=False)
+            return self._reported(coasted=False)
         if dets and self.hits < self.config.confirm_hits:
             # an unconfirmed track (one detection so far) is as likely the false alarm: follow the new one
             return self._start_on_best(dets)
@@ -225,20 +232,24 @@ class BoxFilter:
             matched = self._gated(list(weak), floor=False)
             if matched is not None:
                 self._correct(matched, weak=True)
-                return self.output(coasted=True)
+                return self._reported(coasted=True)
         self.score *= 0.8
         self.x[4:6] *= self.config.coast_velocity_decay ** dt
         if self.config.hold_size_when_coasting:
             self.x[6:8] = 0.0
-        return self.output(coasted=True)
+        return self._reported(coasted=True)
 
     def _coast_limit(self) -> int:
         c = self.config
         return max(c.max_coast, c.long_coast) if self.hits >= c.long_coast_hits else c.max_coast
 
-    def _start_on_best(self, dets: list[Detection]) -> FilteredBox:
+    def _start_on_best(self, dets: list[Detection]) -> FilteredBox | None:
         self._start(max(dets, key=lambda d: d.score))
-        return self.output(coasted=False)
+        return self._reported(coasted=False)
+
+    def _reported(self, coasted: bool) -> FilteredBox | None:
+        """The track's box once it has ``report_hits`` matched detections; None while it is tentative."""
+        return self.output(coasted) if self.hits >= self.config.report_hits else None
 
     def output(self, coasted: bool) -> FilteredBox:
         cx, cy, w, h = self.x[:4]
