@@ -19,6 +19,9 @@ Learning from demonstrations (optional; the paper learns from scratch, which doe
    ``--demo-noise`` sigma on its actions for coverage; every transition goes into the replay buffer
    and every (s, PID action without the noise) into the demonstration set. Seeds ``demo_seed(S, k)``: disjoint from training
    and evaluation episodes.
+   ``--bc-close-copies K`` adds K copies of those states with the intruder's box enlarged (as if
+   seen nearer), labelled by the PID (``agent.demo_augment``): the PID seldom lets the intruder come
+   close, and a clone without them does not back off from a big box.
 2. ``--bc-pretrain-steps K``: K behaviour-cloning steps of the actor on the demonstrations; the
    target actor is then set to it.
 3. ``--critic-warmup U``: U critic-only updates on the buffer (Q of the cloned policy), so the first
@@ -81,6 +84,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--demo-noise", type=float, default=0.1, help="OU sigma on the demonstrator's actions")
     parser.add_argument("--bc-pretrain-steps", type=int, default=0, metavar="K",
                         help="behaviour-cloning steps of the actor on the demonstrations before flying")
+    parser.add_argument("--bc-close-copies", type=int, default=0, metavar="K",
+                        help="add K copies of the demonstrations seen nearer (boxes enlarged, PID-labelled; agent.demo_augment)")
     parser.add_argument("--critic-warmup", type=int, default=0, metavar="U",
                         help="critic-only updates on the demonstration buffer before flying")
     parser.add_argument("--expert-labels", action="store_true",
@@ -88,6 +93,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--bc-weight", type=float, default=0.0, help="weight of the Q-filtered BC term (0: off)")
     parser.add_argument("--bc-decay-updates", type=int, default=0,
                         help="updates over which --bc-weight decays linearly to 0 (0: constant)")
+    parser.add_argument("--no-bc-q-filter", action="store_true",
+                        help="apply the BC term on every demonstration, not only where the critic rates the "
+                             "demonstrated action above the actor's (DDPGConfig.bc_q_filter)")
     parser.add_argument("--torch-threads", type=int, default=1)
     parser.add_argument("--no-tensorboard", action="store_true")
     parser.add_argument("--no-progress", action="store_true", help="no tqdm progress bar")
@@ -129,7 +137,8 @@ def _make_agent(args: argparse.Namespace, run_dir: Path) -> Any:
     cfg = DDPGConfig(seed=args.seed, learning_starts=args.learning_starts, updates_per_step=args.updates_per_step,
                      batch_size=args.batch_size, buffer_size=args.buffer_size, ou_sigma=args.ou_sigma,
                      ou_dt=args.control_period, torch_threads=args.torch_threads, update_every=args.update_every,
-                     bc_weight=args.bc_weight, bc_decay_updates=args.bc_decay_updates)
+                     bc_weight=args.bc_weight, bc_decay_updates=args.bc_decay_updates,
+                     bc_q_filter=not args.no_bc_q_filter)
     return DDPG(cfg)
 
 
@@ -168,12 +177,34 @@ def collect_demonstrations(env: Any, agent: Any, args: argparse.Namespace) -> li
     return rows
 
 
+def add_close_views(agent: Any, args: argparse.Namespace) -> int:
+    """``--bc-close-copies``: the demonstration states seen nearer, labelled by the PID; returns how many."""
+    from agent.demo_augment import closer_views
+    from agent.pid import PidGains, PidPolicy
+
+    pid = PidPolicy(PidGains(dt=args.control_period))
+    rng = np.random.default_rng(args.seed + 20)
+    recorded = agent.demo_obs.copy()
+    added = 0
+    for _ in range(args.bc_close_copies):
+        views = closer_views(recorded, rng)
+        labels = []
+        for stack in views:
+            pid.reset()  # the label is a function of this stack alone
+            labels.append(pid.act(stack))
+        agent.add_demonstrations(views, np.array(labels, dtype=np.float32))
+        added += len(views)
+    return added
+
+
 def prepare_from_demonstrations(env: Any, agent: Any, args: argparse.Namespace) -> dict[str, Any]:
     """Steps 1-3 of the module docstring, for a new run; returns what to record in run.json."""
     t0 = time.monotonic()
     rows = collect_demonstrations(env, agent, args)
     done: dict[str, Any] = {"demo_episodes": len(rows), "demo_transitions": int(sum(r["steps"] for r in rows)),
                             "demo_tracked": int(sum(r["tracked"] for r in rows)), "demo_s": time.monotonic() - t0}
+    if args.bc_close_copies and len(agent.demo_actions):
+        done["close_views"] = add_close_views(agent, args)
     if args.bc_pretrain_steps and len(agent.demo_actions):
         done["bc_pretrain_loss"] = agent.pretrain_actor(args.bc_pretrain_steps)
     t1 = time.monotonic()

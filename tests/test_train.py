@@ -120,6 +120,29 @@ def test_demonstrations_seed_the_replay_and_the_bc_term(sim_url, tmp_path) -> No
     assert not (out / "final.pt.demos.npz").exists()
 
 
+def test_close_copies_add_pid_labelled_near_views_to_the_demonstrations(sim_url, tmp_path) -> None:
+    """--bc-close-copies K: K more copies of the demonstration states with a box, seen nearer;
+    --no-bc-q-filter reaches the agent's configuration."""
+    import numpy as np
+
+    from agent.observation import NO_BOX
+
+    out = tmp_path / "run"
+    assert _train(sim_url, out, 0, "--demo-episodes", "1", "--bc-close-copies", "2", "--bc-pretrain-steps", "5",
+                  "--no-bc-q-filter") == 0
+    agent = DDPG.load(out / "checkpoint.pt", replay=True)
+    assert agent.config.bc_q_filter is False
+    demos = agent.metadata["demonstrations"]
+    recorded = demos["demo_transitions"]
+    with_box = int(np.sum(agent.demo_obs[:recorded, -1, 0] != NO_BOX))
+    assert 0 < demos["close_views"] <= 2 * with_box
+    assert len(agent.demo_actions) == recorded + demos["close_views"]
+    assert len(agent.replay) == recorded  # made-up states are labels only, never transitions
+    near = agent.demo_obs[recorded:, -1]
+    far = agent.demo_obs[:recorded, -1]
+    assert np.median(near[:, 2] - near[:, 0]) > 1.2 * np.median(far[far[:, 0] != NO_BOX][:, 2] - far[far[:, 0] != NO_BOX][:, 0])
+
+
 def test_bc_pretraining_clones_the_demonstrator_and_the_bc_weight_decays() -> None:
     import numpy as np
 
