@@ -26,8 +26,10 @@ Learning from demonstrations (optional; the paper learns from scratch, which doe
    target actor is then set to it.
 3. ``--critic-warmup U``: U critic-only updates on the buffer (Q of the cloned policy), so the first
    actor updates follow a meaningful gradient.
-4. DDPG as usual, with ``--bc-weight W`` (``DDPGConfig.bc_weight``): a Q-filtered BC term on the
-   actor that decays linearly to 0 over ``--bc-decay-updates`` updates. ``--expert-labels`` adds, after
+4. DDPG as usual, with ``--bc-weight W`` (``DDPGConfig.bc_weight``): a BC term on the actor that
+   decays linearly to 0 over ``--bc-decay-updates`` updates, Q-filtered (kept only where the critic
+   rates the demonstrated action above the actor's) unless ``--no-bc-q-filter``: the critic knows
+   nothing of the ``--bc-close-copies`` states, and there the filter let the actor follow its guess. ``--expert-labels`` adds, after
    every episode, the PID's action on each state the learner visited to the demonstration set
    (DAgger: the clone is corrected on its own state distribution, not only the PID's).
 """
@@ -90,7 +92,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="critic-only updates on the demonstration buffer before flying")
     parser.add_argument("--expert-labels", action="store_true",
                         help="label the states the learner visits with the PID's actions for the BC term (DAgger)")
-    parser.add_argument("--bc-weight", type=float, default=0.0, help="weight of the Q-filtered BC term (0: off)")
+    parser.add_argument("--bc-weight", type=float, default=0.0, help="weight of the BC term (0: off)")
     parser.add_argument("--bc-decay-updates", type=int, default=0,
                         help="updates over which --bc-weight decays linearly to 0 (0: constant)")
     parser.add_argument("--no-bc-q-filter", action="store_true",
