@@ -1,7 +1,7 @@
 """Close-range views for behaviour cloning: demonstration states with the intruder's box enlarged.
 
 The PID demonstrator seldom lets the intruder come near, so its demonstrations hold few states with
-a big box, and a clone of it extrapolates there: the shipped policy of 2026-12-13 commanded about
+a big box, and a clone of it extrapolates there: the policy shipped 2026-12-13 to 17 commanded about
 zero forward speed for a centred box 10-30 % of the image wide, where the PID backs off at 15-90 %
 of the limit. In the vision chase that showed as close passes (the intruder turning back along the
 line of sight and flying into the chaser: 11 of 38 lost episodes of ``--seed 2026`` 1-100), in
