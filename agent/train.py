@@ -149,12 +149,17 @@ def demo_seed(seed: int, episode: int) -> int:
     return (seed * 1_000_003 + 5_000_000 + episode) % (wc.MAX_SEED + 1)
 
 
+def demonstrator(args: argparse.Namespace) -> Any:
+    """The PID that flies the demonstrations and labels every BC state (one teacher for all of them)."""
+    from agent.pid import PidGains, PidPolicy
+
+    return PidPolicy(PidGains(dt=args.control_period))
+
+
 def collect_demonstrations(env: Any, agent: Any, args: argparse.Namespace) -> list[dict[str, Any]]:
     """Fly ``--demo-episodes`` PID episodes (noisy actions), storing them in the replay and demo set."""
     from agent.noise import OUConfig, OUNoise
-    from agent.pid import PidGains, PidPolicy
-
-    pid = PidPolicy(PidGains(dt=args.control_period))
+    pid = demonstrator(args)
     noise = OUNoise(4, OUConfig(sigma=args.demo_noise, dt=args.control_period), seed=args.seed + 10)
     rows = []
     for k in range(args.demo_episodes):
@@ -182,9 +187,8 @@ def collect_demonstrations(env: Any, agent: Any, args: argparse.Namespace) -> li
 def add_close_views(agent: Any, args: argparse.Namespace) -> int:
     """``--bc-close-copies``: the demonstration states seen nearer, labelled by the PID; returns how many."""
     from agent.demo_augment import closer_views
-    from agent.pid import PidGains, PidPolicy
 
-    pid = PidPolicy(PidGains(dt=args.control_period))
+    pid = demonstrator(args)
     rng = np.random.default_rng(args.seed + 20)
     recorded = agent.demo_obs.copy()
     added = 0
@@ -250,11 +254,7 @@ def run(args: argparse.Namespace) -> int:
         writer = SummaryWriter(str(run_dir / "tb"), purge_step=start_episode + 1 if args.resume else None)
     from tqdm import tqdm
 
-    expert = None
-    if args.expert_labels:
-        from agent.pid import PidGains, PidPolicy
-
-        expert = PidPolicy(PidGains(dt=args.control_period))
+    expert = demonstrator(args) if args.expert_labels else None
     started = time.monotonic()
     wall_offset = float(agent.metadata.get("wall_s", 0.0))
     with open_env(args, run_dir, env_cfg) as env, CsvLogger(run_dir / TRAIN_CSV, TRAIN_COLUMNS) as csv_log:
