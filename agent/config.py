@@ -65,6 +65,7 @@ def env_config_from_args(args: argparse.Namespace, url: str) -> EnvConfig:
         detector_input=vision_detector_input(args),
         detector_threshold=args.detector_threshold,
         weak_threshold=weak_threshold_or_none(args.weak_threshold),
+        box_filter=tuple(args.box_filter),
         jpg_quality=args.jpeg_quality,
         roi_zoom=args.roi_zoom,
         ego_motion=not args.no_ego_motion,
@@ -119,6 +120,9 @@ def open_env(args: argparse.Namespace, run_dir: Path | None = None, config: EnvC
             stack.callback(tmp.cleanup)
             run_dir = Path(tmp.name)
         state_dir, log_path = run_dir / "sitl-state", run_dir / "sitl.log"
+        if not args.mission:
+            log.warning("no --mission, and %s is not there: the SITL's intruder will hover where it starts "
+                        "(pass --mission FILE for the paper's episodes)", PAPER_MISSION)
         sitl = SitlProcess(SitlOptions(instance=args.instance, camera=camera, camera_size=started_camera_size(args),
                                        mission=args.mission, extra=list(args.sitl_arg), log_path=log_path,
                                        state_dir=state_dir,

@@ -61,6 +61,7 @@ class EnvConfig:
     detector_input: tuple[int, int] | None = None  # vision: detector input WxH (None: the model's, 320x240)
     detector_threshold: float | None = None  # vision: None = the model's tuned one (0.5 at a larger input)
     weak_threshold: float | None = WEAK_THRESHOLD  # vision: low threshold of the box filter's second association (None: off)
+    box_filter: tuple[tuple[str, Any], ...] = ()  # vision: BoxFilterConfig fields overridden (--box-filter)
     roi_zoom: float = 0.0  # vision: zoom of a second detector pass around a small tracked box (0: none)
     ego_motion: bool = True  # vision: turn the box filter's track by the camera's rotation between frames
     camera_sysid: int = wc.CHASER_SYSID
@@ -111,7 +112,10 @@ def make_source(cfg: EnvConfig, detector: Any = None) -> BoxSource:
         from agent.vision.cnn_detector import detector_pair
 
         detector, near_detector = detector_pair(cfg.detector_weights, cfg.detector_input, cfg.detector_threshold)
-    return VisionSource(detector, near_detector=near_detector,
+    from agent.vision.box_filter import BoxFilter
+    from agent.vision_args import box_filter_config
+
+    return VisionSource(detector, near_detector=near_detector, box_filter=BoxFilter(box_filter_config(cfg.box_filter)),
                         camera_sysid=cfg.camera_sysid, camera_compid=cfg.camera_compid,
                         jpg_quality=cfg.jpg_quality, max_age_steps=cfg.max_box_age_steps,
                         zoom=zoom_from_factor(cfg.roi_zoom), weak_threshold=cfg.weak_threshold,

@@ -28,7 +28,7 @@ from agent.action import ActionScale, AltitudeFloor, min_altitude_arg, scale_act
 from agent.boxsource import TrackerSource, VisionSource
 from agent.observation import ObservationBuilder
 from agent.vehicle import MavlinkVehicle, VehicleConfig, VehicleError, VehicleTimeout, mode_name
-from agent.vision_args import add_vision_arguments, weak_threshold_or_none
+from agent.vision_args import add_vision_arguments, box_filter_config, weak_threshold_or_none
 
 log = logging.getLogger(__name__)
 
@@ -150,6 +150,7 @@ def run(args: argparse.Namespace) -> int:
         if args.source == "tracker":
             source: Any = TrackerSource(camera_sysid or 1, args.camera_compid, 1.0 / args.control_period)
         else:
+            from agent.vision.box_filter import BoxFilter
             from agent.vision.cnn_detector import detector_pair
             from agent.vision.ego_motion import EgoMotionConfig
             from agent.vision.roi_zoom import zoom_from_factor
@@ -163,6 +164,7 @@ def run(args: argparse.Namespace) -> int:
                 return EXIT_REFUSED
             source = VisionSource(detector, camera_sysid=camera_sysid or 1, camera_compid=args.camera_compid,
                                   jpg_quality=args.jpeg_quality, zoom=zoom, ego_motion=ego,
+                                  box_filter=BoxFilter(box_filter_config(args.box_filter)),
                                   near_detector=near_detector,
                                   weak_threshold=weak_threshold_or_none(args.weak_threshold))
         try:

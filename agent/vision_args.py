@@ -31,6 +31,44 @@ def add_vision_arguments(group: argparse.ArgumentParser | argparse._ArgumentGrou
                        help="vision: boxes scoring between T and the detector's threshold steer the box filter's "
                             "track while it coasts, never renew or start one (after ByteTrack's second association; "
                             f"default {DEFAULT_WEAK_THRESHOLD}, 0: off; see agent/vision/box_filter.py)")
+    add_box_filter_argument(group)
+
+
+def add_box_filter_argument(group: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
+    group.add_argument("--box-filter", type=box_filter_setting_arg, action="append", default=[], metavar="KEY=VALUE",
+                       help="vision: override a box filter setting (agent.vision.box_filter.BoxFilterConfig), "
+                            "e.g. --box-filter takeover_hits=0; repeat for several")
+
+
+def box_filter_setting_arg(text: str) -> tuple[str, object]:
+    """``KEY=VALUE`` for one ``BoxFilterConfig`` field, the value converted to the field's type."""
+    import dataclasses
+
+    from agent.vision.box_filter import BoxFilterConfig
+
+    key, sep, raw = text.partition("=")
+    key = key.strip().replace("-", "_")
+    fields = {f.name: f for f in dataclasses.fields(BoxFilterConfig)}
+    if not sep or key not in fields:
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE with KEY one of {', '.join(sorted(fields))}; got {text!r}")
+    kind = type(getattr(BoxFilterConfig(), key))
+    try:
+        if kind is bool:
+            if raw.strip().lower() not in ("1", "0", "true", "false", "yes", "no", "on", "off"):
+                raise ValueError(raw)
+            value: object = raw.strip().lower() in ("1", "true", "yes", "on")
+        else:
+            value = kind(raw)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"box filter {key} takes a {kind.__name__}, got {raw!r}") from None
+    return key, value
+
+
+def box_filter_config(settings: list[tuple[str, object]] | tuple[tuple[str, object], ...]) -> "BoxFilterConfig":
+    """The default ``BoxFilterConfig`` with ``--box-filter`` settings applied (later ones win)."""
+    from agent.vision.box_filter import BoxFilterConfig
+
+    return BoxFilterConfig(**dict(settings))
 
 
 def add_camera_size_argument(group: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:

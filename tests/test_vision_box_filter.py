@@ -264,3 +264,63 @@ def test_report_hits_confirms_across_a_missed_frame() -> None:
     assert f.update([]) is None
     out = f.update([_det(102, 101)])
     assert out is not None and iou(out.box_px, _det(102, 101).box_px) > 0.8
+
+
+def _long_track(f: BoxFilter, cx: float = 160.0, cy: float = 120.0, w: float = 34.0, frames: int = 20) -> None:
+    for _ in range(frames):
+        f.update([_det(cx, cy, w, w * 0.55)])
+
+
+def test_gate_size_ratio_keeps_a_long_coasted_track_off_a_speck() -> None:
+    """Seed 2026 episode 18: after 15 coasted frames a 34 px track took an 11 px speck 150 px away."""
+    cfg = BoxFilterConfig(gate_size_ratio=2.0, gate_floor_px=0.0, accel_abs=3.0)
+    loose = BoxFilter(BoxFilterConfig(gate_floor_px=0.0, accel_abs=3.0, gate_size_ratio=0.0))
+    strict = BoxFilter(cfg)
+    for f in (loose, strict):
+        _long_track(f)
+        for _ in range(12):
+            assert f.update([]).coasted
+    speck = _det(160.0 + 60.0, 120.0 + 20.0, 11.0, 6.0)
+    assert loose.mahalanobis2(speck) <= loose.config.gate_chi2  # the wide gate would take it...
+    assert not loose.update([speck]).coasted
+    out = strict.update([speck])  # ...the size check does not
+    assert out.coasted and strict.misses == 13
+    near_size = _det(160.0 + 30.0, 120.0, 30.0, 16.0)
+    assert not strict.update([near_size]).coasted  # one of about its size still renews it
+
+
+def test_takeover_a_detection_persisting_elsewhere_replaces_a_coasting_track() -> None:
+    """The same episode: the intruder was detected frame after frame while the track coasted on a speck."""
+    f = BoxFilter(BoxFilterConfig(takeover_hits=3))
+    _long_track(f)
+    elsewhere = [_det(280.0 + 2.0 * k, 60.0, 30.0, 16.0) for k in range(3)]
+    assert f.update([elsewhere[0]]).coasted
+    assert f.update([elsewhere[1]]).coasted
+    out = f.update([elsewhere[2]])
+    assert not out.coasted and f.misses == 0
+    cx = (out.box_px[0] + out.box_px[2]) / 2
+    assert cx == pytest.approx(284.0, abs=3.0)
+
+
+def test_takeover_needs_a_challenger_matched_in_every_frame() -> None:
+    f = BoxFilter(BoxFilterConfig(takeover_hits=3))
+    _long_track(f)
+    for k, dets in enumerate([[_det(280.0, 60.0, 30.0, 16.0)], [], [_det(282.0, 60.0, 30.0, 16.0)],
+                              [_det(284.0, 60.0, 30.0, 16.0)], [_det(10.0, 200.0, 30.0, 16.0)]]):
+        out = f.update(dets)
+        assert out.coasted, k  # a gap, then a jump: never three in a row
+        assert abs((out.box_px[0] + out.box_px[2]) / 2 - 160.0) < 5.0
+    off = BoxFilter(BoxFilterConfig(takeover_hits=0))
+    _long_track(off)
+    for k in range(3):
+        assert off.update([_det(280.0 + 2.0 * k, 60.0, 30.0, 16.0)]).coasted
+
+
+def test_a_matched_track_drops_its_challenger() -> None:
+    f = BoxFilter(BoxFilterConfig(takeover_hits=3))
+    _long_track(f)
+    f.update([_det(280.0, 60.0, 30.0, 16.0)])
+    f.update([_det(282.0, 60.0, 30.0, 16.0)])
+    assert not f.update([_det(160.0, 120.0, 34.0, 18.7)]).coasted  # the track itself again
+    out = f.update([_det(284.0, 60.0, 30.0, 16.0)])  # the challenger starts over: no takeover
+    assert out.coasted and abs((out.box_px[0] + out.box_px[2]) / 2 - 160.0) < 5.0

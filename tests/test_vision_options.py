@@ -54,6 +54,19 @@ def test_the_weak_threshold_reaches_the_vision_source() -> None:
     assert cfg.weak_threshold == 0.3 and make_source(cfg).weak_threshold == 0.3
 
 
+def test_box_filter_settings_reach_the_vision_source() -> None:
+    from agent.env import make_source
+    from agent.vision.box_filter import BoxFilterConfig
+
+    url = "udpin:127.0.0.1:14550"
+    assert make_source(env_config_from_args(_args("--source", "vision"), url)).filter.config == BoxFilterConfig()
+    cfg = env_config_from_args(_args("--source", "vision", "--box-filter", "takeover_hits=0", "--box-filter",
+                                     "gate-size-ratio=2.5", "--box-filter", "hold_size_when_coasting=off"), url)
+    got = make_source(cfg).filter.config
+    assert (got.takeover_hits, got.gate_size_ratio, got.hold_size_when_coasting) == (0, 2.5, False)
+    assert got.long_coast == BoxFilterConfig().long_coast  # the rest as the defaults
+
+
 def test_the_larger_input_gets_its_own_threshold_and_a_near_detector() -> None:
     main, near = detector_pair(None, (640, 480))
     assert main.score_threshold == near.score_threshold == LARGE_INPUT_SCORE_THRESHOLD
@@ -67,6 +80,8 @@ def test_the_larger_input_gets_its_own_threshold_and_a_near_detector() -> None:
     ("--camera-size", "650x480"), ("--camera-size", "640"), ("--detector-input", "0x0"),
     ("--detector-threshold", "1.5"), ("--detector-threshold", "0"), ("--jpeg-quality", "101"),
     ("--weak-threshold", "-0.1"), ("--weak-threshold", "1"),
+    ("--box-filter", "no_such_setting=1"), ("--box-filter", "takeover_hits"), ("--box-filter", "takeover_hits=x"),
+    ("--box-filter", "hold_size_when_coasting=maybe"),
 ])
 def test_bad_vision_options_are_refused(argv, capsys) -> None:
     with pytest.raises(SystemExit):

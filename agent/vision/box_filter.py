@@ -26,7 +26,11 @@ State [cx, cy, w, h, vcx, vcy, vw, vh] in pixels and pixels per frame. It
   coasting track onto clutter 20 px off. Even so the vision chase held the intruder less with weak
   boxes (agent/vision/MODEL_CARD.md), so the vision source passes none by default,
 - can be told the camera's own rotation (``apply_warp`` before ``update``), so its velocity models
-  the intruder's motion, not the chaser's yaw.
+  the intruder's motion, not the chaser's yaw,
+- can refuse, once confirmed, a detection of another size through the covariance gate as through
+  the floor (``gate_size_ratio``), and let a challenger track, started on the detections outside
+  the gate while the track coasts, replace it once matched ``takeover_hits`` frames running (a
+  coasting track otherwise ignores the intruder detected elsewhere until its coast runs out).
 """
 
 from __future__ import annotations
@@ -84,6 +88,18 @@ class BoxFilterConfig:
     # 16 px box to nothing, which the policy read as "far away": full speed ahead)
     coast_velocity_decay: float = 0.9
     hold_size_when_coasting: bool = True
+    # A confirmed track takes, through the covariance gate as through the floor, only a detection
+    # of about its size (geometric mean within this factor; 0: any size). After a long coast the
+    # covariance gate is wide: the vision chase, seed 2026 episode 18, had a 34 px intruder's track
+    # take an 11 px speck 150 px away after 15 coasted frames, then hold it while the intruder was
+    # detected every frame elsewhere.
+    gate_size_ratio: float = 2.0
+    # While the track coasts, detections outside its gate start a challenger track; one matched in
+    # this many frames in a row (the track still unmatched) replaces it (0: off). The same episode
+    # 18: the intruder was detected in 10 frames running while the track coasted on the speck.
+    # Both together (against 0 / 0), shipped policy, episodes 1-60: tracked by the truth 39 against
+    # 36, truly in view +3.4 points per episode (se 1.6), mean distance -2.1 m (se 1.0).
+    takeover_hits: int = 3
 
 
 @dataclass(frozen=True)
@@ -106,6 +122,7 @@ class BoxFilter:
         self.hits = 0  # matched detections of the current track, the one that started it included
         self.weak_matches = 0  # weak detections that steered the current track's coasts (not in ``hits``)
         self.score = 0.0
+        self._challenger: BoxFilter | None = None  # a track on other detections while this one coasts
 
     @property
     def active(self) -> bool:
@@ -160,9 +177,14 @@ class BoxFilter:
         floor = c.gate_floor_px * min(1.0 + c.floor_growth_per_miss * self.misses, c.floor_growth_max)
         if math.hypot(cx - self.x[0], cy - self.x[1]) > floor:
             return False
+        return self._size_consistent(det, c.floor_size_ratio)
+
+    def _size_consistent(self, det: Detection, ratio: float) -> bool:
+        if ratio <= 0:
+            return True
         z = _measurement(det)
-        size = math.sqrt(max(z[2], c.min_size) * max(z[3], c.min_size))
-        return 1.0 / c.floor_size_ratio <= size / self._scale() <= c.floor_size_ratio
+        size = math.sqrt(max(z[2], self.config.min_size) * max(z[3], self.config.min_size))
+        return 1.0 / ratio <= size / self._scale() <= ratio
 
     def _correct(self, det: Detection, weak: bool = False) -> None:
         z = _measurement(det)
@@ -180,8 +202,11 @@ class BoxFilter:
     def _gated(self, dets: list[Detection], floor: bool = True) -> Detection | None:
         """The detection nearest the prediction among those in the gate (or, with ``floor``, the
         pixel floor), or None."""
+        c = self.config
+        if c.gate_size_ratio > 0 and self.hits >= c.confirm_hits:
+            dets = [d for d in dets if self._size_consistent(d, c.gate_size_ratio)]
         gated = [(self.mahalanobis2(d), d) for d in dets]
-        gated = [(m, d) for m, d in gated if m <= self.config.gate_chi2 or (floor and self._near(d))]
+        gated = [(m, d) for m, d in gated if m <= c.gate_chi2 or (floor and self._near(d))]
         return min(gated, key=lambda md: md[0])[1] if gated else None
 
     # -- public --------------------------------------------------------------------------------
@@ -219,10 +244,13 @@ class BoxFilter:
         matched = self._gated(dets)
         if matched is not None:
             self._correct(matched)
+            self._challenger = None
             return self._reported(coasted=False)
         if dets and self.hits < self.config.confirm_hits:
             # an unconfirmed track (one detection so far) is as likely the false alarm: follow the new one
             return self._start_on_best(dets)
+        if self._challenger_took_over(dets, dt):
+            return self._reported(coasted=False)
         self.misses += 1
         if self.misses > self._coast_limit():
             self.reset()
@@ -238,6 +266,28 @@ class BoxFilter:
         if self.config.hold_size_when_coasting:
             self.x[6:8] = 0.0
         return self._reported(coasted=True)
+
+    def _challenger_took_over(self, dets: list[Detection], dt: float) -> bool:
+        """Feed this frame's (unmatched) detections to the challenger track; True when it has been
+        matched ``takeover_hits`` frames running and has become this track."""
+        c = self.config
+        if c.takeover_hits <= 0:
+            return False
+        if self._challenger is None:
+            if not dets:
+                return False
+            self._challenger = BoxFilter(_challenger_config(c))
+        challenger = self._challenger
+        if challenger.update(dets, dt=dt) is None or challenger.misses > 0:
+            if not challenger.active or challenger.misses > 0:
+                self._challenger = None  # a challenger must be matched every frame
+            return False
+        if challenger.hits < c.takeover_hits:
+            return False
+        self.x, self.P = challenger.x.copy(), challenger.P.copy()
+        self.hits, self.misses, self.weak_matches, self.score = challenger.hits, 0, 0, challenger.score
+        self._challenger = None
+        return True
 
     def _coast_limit(self) -> int:
         c = self.config
@@ -255,6 +305,13 @@ class BoxFilter:
         cx, cy, w, h = self.x[:4]
         box = (float(cx - w / 2), float(cy - h / 2), float(cx + w / 2), float(cy + h / 2))
         return FilteredBox(box, float(self.score), coasted, self.misses)
+
+
+def _challenger_config(config: BoxFilterConfig) -> BoxFilterConfig:
+    """A challenger is a plain short-coast track: no challenger of its own, no long coast."""
+    from dataclasses import replace
+
+    return replace(config, takeover_hits=0, long_coast_hits=1 << 30, report_hits=1)
 
 
 def _measurement(det: Detection) -> np.ndarray:
