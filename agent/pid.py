@@ -17,7 +17,7 @@ clamped (anti-windup) to +-integral_limit in action units. Derivatives are of th
 
 Box lost: lateral 0, forward at ``lost_forward`` x the last (non-negative) forward
 command (coast on after the intruder rather than stop and let it escape), and yaw at ``search_yaw``
-towards the side the box left by: the side of the newest box still in the 5-step stack, else the way
+towards the side the box left by (optionally graded: ``search_edge``, below). The side: the side of the newest box still in the 5-step stack, else the way
 the heading is already turning (from the stack's yaw), else the last side seen (clockwise if never
 seen) - the intruder most likely left the view on that side. If the last box was near the top or
 bottom edge, also climb / descend at ``search_vertical`` while that box is in the stack,
@@ -61,7 +61,18 @@ class PidGains:
     lateral_kp: float = 0.0
     align_gate: float = 1.0
     target_perimeter: float = 0.25  # keep equal to RewardConfig.target_perimeter
-    search_yaw: float = 1.0  # normalised yaw rate while the box is lost
+    search_yaw: float = 1.0  # normalised yaw rate while the box is lost (the most a search turns at)
+    # A graded search (off by default: 0 / 0 / 0 turn at search_yaw at once). While the lost box is
+    # still in the stack, turn at search_yaw * |e_side| / search_edge (capped; e.g. 0.6): a box that
+    # left by a side is turned after at once, one lost mid-image (behind a crown, or missed) is held
+    # in view. Once it has left the stack: the yaw rate flown + search_ramp (e.g. 0.15), at least
+    # search_min_yaw (e.g. 0.5). Measured 2026-12-18 with 0.6 / 0.15 / 0.5: tracker mode, --seed 2026
+    # episodes 1-60, 58/60 as without; a DDPG cloned from it (chase train, the shipped recipe) on
+    # the vision path, episodes 1-60, 37 tracked by the truth against the shipped policy's 36: level.
+    search_edge: float = 0.0
+    search_ramp: float = 0.0
+    search_min_yaw: float = 0.0
+    search_full_rate_dps: float = 90.0  # the yaw rate one unit of action means (ActionScale.yaw_rate_rads)
     search_vertical: float = 0.5  # normalised climb/descent towards where the box left (top/bottom)
     search_vertical_decay: float = 0.8  # later: this fraction of the vertical speed (it dies away)
     hold_heading_on_vertical_exit: bool = True  # box left by the top/bottom: climb/descend first, turn later
@@ -114,16 +125,18 @@ class PidPolicy:
             pid.reset()
 
     @staticmethod
-    def _newest_old_box(rows: np.ndarray) -> tuple[float, float] | None:
-        """(e_x, e_y) of the newest box still in the stack before the newest step, or None."""
+    def _newest_old_box(rows: np.ndarray) -> tuple[float, float, float] | None:
+        """(e_x, e_y, side) of the newest box still in the stack before the newest step, or None;
+        side is where its edge nearer a side border was, -1 (left border) .. +1 (right border)."""
         for row in rows[-2::-1]:
             old = decode_box(row)
             if old is not None:
                 cx, cy = box_centre(old)
-                return 2.0 * (cx - 0.5), 2.0 * (cy - 0.5)
+                side = 2.0 * ((old[2] if cx >= 0.5 else old[0]) - 0.5)
+                return 2.0 * (cx - 0.5), 2.0 * (cy - 0.5), side
         return None
 
-    def _search_direction(self, rows: np.ndarray, errors: tuple[float, float] | None) -> float:
+    def _search_direction(self, rows: np.ndarray, errors: tuple[float, float, float] | None) -> float:
         """Which way to turn while lost, read from the observation stack where it can be: the side of
         the newest box still in the stack (``errors``, its e_x / e_y), else the way the heading is
         turning (yaw is row index 7, in units of pi), else the remembered side. Reading it from the
@@ -135,12 +148,28 @@ class PidPolicy:
         turn = (turn + 1.0) % 2.0 - 1.0  # wrap the heading difference to [-1, 1)
         return math.copysign(1.0, turn) if abs(turn) > 1e-3 else self.last_direction
 
+    def _search_yaw(self, rows: np.ndarray, errors: tuple[float, float, float] | None) -> float:
+        """How fast to turn while lost (a magnitude; ``_search_direction`` gives the sign), from the
+        stack alone: proportional to how near a side border the newest box in the stack reached
+        (its outer edge, so a near box that slid out by a side is turned after at once), else the
+        yaw rate flown now (heading change per step, row index 7 in units of pi) plus a ramp, so a
+        search that began slowly mid-image speeds up by itself."""
+        g = self.gains
+        if errors is not None:
+            return g.search_yaw if g.search_edge <= 0 else g.search_yaw * min(1.0, abs(errors[2]) / g.search_edge)
+        if g.search_ramp <= 0 and g.search_min_yaw <= 0:
+            return g.search_yaw
+        turn = float(rows[-1, 7] - rows[-2, 7]) if len(rows) > 1 else 0.0
+        turn = (turn + 1.0) % 2.0 - 1.0
+        flown = abs(turn) * 180.0 / (g.dt * g.search_full_rate_dps)  # normalised yaw rate
+        return float(np.clip(flown + g.search_ramp, g.search_min_yaw, g.search_yaw))
+
     @staticmethod
-    def _left_vertically(errors: tuple[float, float] | None) -> bool:
+    def _left_vertically(errors: tuple[float, float, float] | None) -> bool:
         """The newest box in the stack was near the top / bottom edge, and nearer it than a side."""
         return errors is not None and abs(errors[1]) > VERTICAL_EXIT and abs(errors[1]) >= abs(errors[0])
 
-    def _search_vertical(self, rows: np.ndarray, errors: tuple[float, float] | None) -> float:
+    def _search_vertical(self, rows: np.ndarray, errors: tuple[float, float, float] | None) -> float:
         """Climb / descend while lost, from the stack alone (clonable): towards the top / bottom edge
         the newest box in the stack was near, else a decaying share of the vertical speed flown now
         (the chaser does not know its height, so the search must die away by itself)."""
@@ -160,7 +189,7 @@ class PidPolicy:
             forward = g.lost_forward * max(self.last_forward, 0.0)
             vertical = self._search_vertical(rows, exit_errors)
             held = g.hold_heading_on_vertical_exit and self._left_vertically(exit_errors)
-            yaw = 0.0 if held else g.search_yaw
+            yaw = 0.0 if held else self._search_yaw(rows, exit_errors)
             return np.array([forward, 0.0, vertical, yaw * self.last_direction], dtype=np.float32)
 
         cx, cy = box_centre(box)

@@ -21,7 +21,9 @@ Learning from demonstrations (optional; the paper learns from scratch, which doe
    and evaluation episodes.
    ``--bc-close-copies K`` adds K copies of those states with the intruder's box enlarged (as if
    seen nearer), labelled by the PID (``agent.demo_augment``): the PID seldom lets the intruder come
-   close, and a clone without them does not back off from a big box.
+   close, and a clone without them does not back off from a big box. ``--bc-lost-copies K`` adds K
+   copies with the box lost in the newest 1-5 steps and the heading turning (a search): the PID's
+   demonstrations hold few, and a clone without them turned the wrong way once the box left the stack.
 2. ``--bc-pretrain-steps K``: K behaviour-cloning steps of the actor on the demonstrations; the
    target actor is then set to it.
 3. ``--critic-warmup U``: U critic-only updates on the buffer (Q of the cloned policy), so the first
@@ -52,8 +54,10 @@ from typing import Any
 import numpy as np
 
 from agent import mavlink_numbers as wc
+from agent.action import ActionScale
 from agent.config import add_env_arguments, detector_problem, env_config_from_args, open_env
 from agent.logging_utils import TRAIN_COLUMNS, TRAIN_CSV, CsvLogger
+from agent.observation import NO_BOX
 
 log = logging.getLogger(__name__)
 
@@ -88,6 +92,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="behaviour-cloning steps of the actor on the demonstrations before flying")
     parser.add_argument("--bc-close-copies", type=int, default=0, metavar="K",
                         help="add K copies of the demonstrations seen nearer (boxes enlarged, PID-labelled; agent.demo_augment)")
+    parser.add_argument("--bc-lost-copies", type=int, default=0, metavar="K",
+                        help="add K copies of the demonstrations with the box lost and the heading turning "
+                             "(a search; PID-labelled; agent.demo_augment)")
     parser.add_argument("--critic-warmup", type=int, default=0, metavar="U",
                         help="critic-only updates on the demonstration buffer before flying")
     parser.add_argument("--expert-labels", action="store_true",
@@ -188,15 +195,41 @@ def add_close_views(agent: Any, args: argparse.Namespace) -> int:
     """``--bc-close-copies``: the demonstration states seen nearer, labelled by the PID; returns how many."""
     from agent.demo_augment import closer_views
 
+    return _add_views(agent, args, lambda recorded, rng: closer_views(recorded, rng), args.bc_close_copies, 20)
+
+
+def add_lost_views(agent: Any, args: argparse.Namespace) -> int:
+    """``--bc-lost-copies``: the demonstration states with the box lost (a search), PID-labelled."""
+    from agent.demo_augment import lost_views
+
+    scale = ActionScale.preset(args.action_scale)
+    per_step = scale.yaw_rate_rads * args.control_period / np.pi  # heading change per step at the limit
+    return _add_views(agent, args, lambda recorded, rng: lost_views(recorded, rng, yaw_step_at_limit=per_step),
+                      args.bc_lost_copies, 30, prime=_prime_lost_forward)
+
+
+def _prime_lost_forward(pid: Any, stack: np.ndarray) -> None:
+    """The PID keeps ``lost_forward`` x its last forward command while lost (its memory, not in the
+    stack): just lost, take that command as the forward speed flown (index 4, the velocity the
+    autopilot held); lost for longer, the speed flown is already the search's, so it is kept."""
+    flown = max(float(stack[-1, 4]), 0.0)
+    just_lost = stack[-2, 0] != NO_BOX
+    pid.last_forward = min(flown if just_lost else flown / max(pid.gains.lost_forward, 1e-6), 1.0)
+
+
+def _add_views(agent: Any, args: argparse.Namespace, make: Any, copies: int, seed_offset: int,
+               prime: Any = None) -> int:
     pid = demonstrator(args)
-    rng = np.random.default_rng(args.seed + 20)
+    rng = np.random.default_rng(args.seed + seed_offset)
     recorded = agent.demo_obs.copy()
     added = 0
-    for _ in range(args.bc_close_copies):
-        views = closer_views(recorded, rng)
+    for _ in range(copies):
+        views = make(recorded, rng)
         labels = []
         for stack in views:
-            pid.reset()  # the label is a function of this stack alone
+            pid.reset()  # the label is a function of this stack alone (and ``prime``'s reading of it)
+            if prime is not None:
+                prime(pid, stack)
             labels.append(pid.act(stack))
         agent.add_demonstrations(views, np.array(labels, dtype=np.float32))
         added += len(views)
@@ -209,6 +242,8 @@ def prepare_from_demonstrations(env: Any, agent: Any, args: argparse.Namespace) 
     rows = collect_demonstrations(env, agent, args)
     done: dict[str, Any] = {"demo_episodes": len(rows), "demo_transitions": int(sum(r["steps"] for r in rows)),
                             "demo_tracked": int(sum(r["tracked"] for r in rows)), "demo_s": time.monotonic() - t0}
+    if args.bc_lost_copies and len(agent.demo_actions):  # before the close views: made from the flown states
+        done["lost_views"] = add_lost_views(agent, args)
     if args.bc_close_copies and len(agent.demo_actions):
         done["close_views"] = add_close_views(agent, args)
     if args.bc_pretrain_steps and len(agent.demo_actions):

@@ -1,11 +1,11 @@
-"""Close-range views for behaviour cloning (agent.demo_augment)."""
+"""Made-up views for behaviour cloning (agent.demo_augment): closer, and with the box lost."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from agent.demo_augment import closer_views
+from agent.demo_augment import closer_views, lost_views
 from agent.observation import NO_BOX, box_perimeter, decode_box
 from agent.pid import PidPolicy
 
@@ -64,3 +64,38 @@ def test_the_offset_moves_every_box_of_a_stack_alike() -> None:
             assert steps == pytest.approx([0.01] * 4, abs=1e-5)  # the motion is kept
             moved.append(centres[-1] - 0.5 * (rows[-1][0] + rows[-1][2]))
     assert len(moved) > 250 and max(moved) > 0.15 and min(moved) < -0.15 and max(np.abs(moved)) <= 0.2 + 1e-5
+
+
+def test_lost_views_lose_the_newest_boxes_and_turn_the_heading_at_one_rate() -> None:
+    stacks = np.stack([_stack((0.45, 0.47, 0.55, 0.53)) for _ in range(400)] + [_stack(None)])
+    out = lost_views(stacks, np.random.default_rng(3), yaw_step_at_limit=0.05)
+    assert out.shape == (400, 5, 8)  # a stack without a box to lose is not used
+    counts = set()
+    for stack in out:
+        missing = [row[0] == NO_BOX for row in stack]
+        k = sum(missing)
+        counts.add(k)
+        assert missing == [False] * (5 - k) + [True] * k  # the newest k steps, no gaps
+        turns = np.diff(stack[4 - k:, 7]) if k < 5 else np.diff(stack[:, 7])
+        turns = (turns + 1.0) % 2.0 - 1.0
+        assert np.allclose(turns, turns[0], atol=1e-5) and abs(turns[0]) <= 0.05 + 1e-6
+        for row in stack[:5 - k]:  # the older boxes moved sideways alike, their size kept
+            assert row[1] == pytest.approx(0.47) and row[3] == pytest.approx(0.53)
+            assert row[4:] == pytest.approx([0.3, 0.0, 0.0, 0.1])
+    assert counts == {1, 2, 3, 4, 5}
+
+
+def test_the_pid_label_of_a_lost_view_searches_the_way_it_turns_or_the_box_went() -> None:
+    rng = np.random.default_rng(4)
+    right = np.stack([_stack((0.80, 0.47, 0.95, 0.53))] * 200)
+    for stack in lost_views(right, rng, yaw_step_at_limit=0.05, shift=0.0):
+        pid = PidPolicy()
+        yaw = pid.act(stack)[3]
+        if stack[-2, 0] != NO_BOX:
+            assert yaw > 0.9  # left by the right edge: turn right at once
+        elif (stack[:-1, 0] != NO_BOX).any():
+            assert yaw > 0  # the box still in the stack says where it went
+        else:
+            turn = (stack[-1, 7] - stack[-2, 7] + 1.0) % 2.0 - 1.0
+            if abs(turn) > 1e-3:
+                assert np.sign(yaw) == np.sign(turn)  # keep turning the way the heading turns

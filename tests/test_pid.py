@@ -10,6 +10,7 @@ from agent.policy import Policy
 
 SCALE = ActionScale()
 TARGET_SIDE = 0.0625  # square box with the default target perimeter 0.25
+GRADED = PidGains(search_edge=0.6, search_ramp=0.15, search_min_yaw=0.5)  # the graded search (off by default)
 
 
 def obs(box):
@@ -129,3 +130,40 @@ def test_left_by_the_top_or_bottom_climbs_or_descends_before_it_turns():
     assert abs(later[3]) == pytest.approx(1.0)
     legacy = PidPolicy(PidGains(hold_heading_on_vertical_exit=False)).act(_lost_after(square(0.5, 0.9)))
     assert abs(legacy[3]) == pytest.approx(1.0)
+
+
+def test_search_turns_at_once_after_a_side_exit_and_holds_a_box_lost_mid_image():
+    """Lost mid-image (behind a crown, or missed), a full-rate turn swept the camera off the intruder."""
+    g = GRADED
+    side = PidPolicy(g).act(_lost_after(square(0.9, 0.5)))[3]  # its right edge beyond search_edge
+    assert side == pytest.approx(g.search_yaw)
+    assert PidPolicy(g).act(_lost_after(square(0.1, 0.5)))[3] == pytest.approx(-g.search_yaw)
+    mid = PidPolicy(g).act(_lost_after(square(0.56, 0.5)))[3]  # its right edge at 0.59: proportional
+    assert mid == pytest.approx(g.search_yaw * 2 * (0.56 + TARGET_SIDE / 2 - 0.5) / g.search_edge, rel=1e-4)
+    big = PidPolicy(g).act(_lost_after(square(0.65, 0.5, side=0.6)))[3]  # a near box that slid out right
+    assert big == pytest.approx(g.search_yaw)
+    assert PidPolicy().act(_lost_after(square(0.56, 0.5)))[3] == pytest.approx(1.0)  # the default: at once
+
+
+def _lost_turning(rate_normalised, steps=5):
+    """No box in the stack; the heading turning at ``rate_normalised`` of the 90 deg/s limit."""
+    per_step = rate_normalised * 90.0 * 0.1 / 180.0  # heading change per 0.1 s step, units of pi
+    stacker = ObservationStacker()
+    stack = stacker.reset(encode_step(None, (0.0, 0.0, 0.0), 0.0, SCALE))
+    for k in range(1, steps):
+        stack = stacker.push(encode_step(None, (0.0, 0.0, 0.0), per_step * k * np.pi, SCALE))
+    return stack
+
+
+def test_search_out_of_the_stack_speeds_up_from_the_rate_flown():
+    g = GRADED
+    assert PidPolicy(g).act(_lost_turning(0.5))[3] == pytest.approx(0.5 + g.search_ramp, abs=1e-4)
+    assert PidPolicy(g).act(_lost_turning(-0.5))[3] == pytest.approx(-(0.5 + g.search_ramp), abs=1e-4)
+    assert PidPolicy(g).act(_lost_turning(1.0))[3] == pytest.approx(g.search_yaw)  # capped
+    assert PidPolicy(g).act(_lost_turning(0.05))[3] == pytest.approx(g.search_min_yaw)  # at least
+
+
+def test_the_default_search_turns_at_full_rate():
+    assert PidPolicy().act(_lost_after(square(0.52, 0.5)))[3] == pytest.approx(1.0)
+    assert PidPolicy().act(_lost_turning(0.2))[3] == pytest.approx(1.0)
+    assert PidPolicy().act(_lost_turning(-0.2))[3] == pytest.approx(-1.0)
