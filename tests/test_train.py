@@ -143,6 +143,29 @@ def test_close_copies_add_pid_labelled_near_views_to_the_demonstrations(sim_url,
     assert np.median(near[:, 2] - near[:, 0]) > 1.2 * np.median(far[far[:, 0] != NO_BOX][:, 2] - far[far[:, 0] != NO_BOX][:, 0])
 
 
+def test_lost_copies_add_pid_labelled_searches_to_the_demonstrations(sim_url, tmp_path) -> None:
+    """--bc-lost-copies K: K more copies of the demonstration states with a box, the box lost in the
+    newest steps; labelled by the PID, never added to the replay."""
+    import numpy as np
+
+    from agent.observation import NO_BOX
+
+    out = tmp_path / "run"
+    assert _train(sim_url, out, 0, "--demo-episodes", "1", "--bc-lost-copies", "1", "--bc-pretrain-steps", "5") == 0
+    agent = DDPG.load(out / "checkpoint.pt", replay=True)
+    demos = agent.metadata["demonstrations"]
+    recorded = demos["demo_transitions"]
+    with_box = int(np.sum(agent.demo_obs[:recorded, -1, 0] != NO_BOX))
+    assert demos["lost_views"] == with_box and len(agent.replay) == recorded
+    lost = agent.demo_obs[recorded:]
+    assert np.all(lost[:, -1, 0] == NO_BOX)
+    turning = (lost[:, -1, 7] - lost[:, -2, 7] + 1.0) % 2.0 - 1.0
+    no_box_in_stack = np.all(lost[:, :, 0] == NO_BOX, axis=1) & (np.abs(turning) > 1e-3)
+    labels = agent.demo_actions[recorded:]
+    assert no_box_in_stack.any()
+    assert np.all(np.sign(labels[no_box_in_stack, 3]) == np.sign(turning[no_box_in_stack]))
+
+
 def test_bc_pretraining_clones_the_demonstrator_and_the_bc_weight_decays() -> None:
     import numpy as np
 
