@@ -58,3 +58,22 @@ def test_stays_near_its_teacher_over_the_image_and_the_range(shipped) -> None:
             diffs.append(_act(shipped, s)[[0, 3]] - _act(pid, s)[[0, 3]])
     rms = np.sqrt(np.mean(np.square(diffs), axis=0))
     assert rms[0] < 0.15 and rms[1] < 0.15, rms
+
+
+def _searching(rate: float) -> np.ndarray:
+    """Five steps without a box, the heading turning at ``rate`` of the 90 deg/s limit per 0.1 s step."""
+    per_step = rate * 0.05  # heading change per step in units of pi at the limit: 9 deg = 0.05 pi
+    return np.array([[-1.0] * 4 + [0.3, 0.0, 0.0, per_step * k] for k in range(5)], dtype=np.float32)
+
+
+def test_the_pid_search_keeps_turning_the_way_the_heading_turns() -> None:
+    for rate in (-1.0, -0.2, 0.2, 1.0):
+        assert np.sign(_act(PidPolicy(), _searching(rate))[3]) == np.sign(rate)
+
+
+@pytest.mark.xfail(strict=True, reason="known flaw of the policy shipped 2026-12-18: once the box has left "
+                   "the stack it turns clockwise for a heading turning anticlockwise at 0.2 of the limit "
+                   "(docs/policy.md, 'Searching after a loss'; chase train --bc-lost-copies fixes the clone)")
+def test_the_shipped_search_keeps_turning_the_way_the_heading_turns(shipped) -> None:
+    for rate in (-1.0, -0.2, 0.2, 1.0):
+        assert np.sign(_act(shipped, _searching(rate))[3]) == np.sign(rate), rate
