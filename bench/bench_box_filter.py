@@ -173,7 +173,8 @@ def main() -> int:
                 "no gate floor": (replace(base, gate_floor_px=0.0), False),
                 "ego-motion (vision default)": (base, True),
                 "ego-motion, coast 10": (replace(base, max_coast=10), True),
-                "ego-motion, the filter before 12-17 night": (before, True)}
+                "ego-motion, no size gate/takeover": (replace(base, gate_size_ratio=0.0, takeover_hits=0), True),
+                "ego-motion, the filter before 12-17 night": (replace(before, gate_size_ratio=0.0, takeover_hits=0), True)}
     results: dict[str, dict] = {}
     for condition, (miss, fa) in {"detector as is": (0.0, 0.0), f"+ misses {args.miss} / false alarms {args.fa}": (args.miss, args.fa)}.items():
         truths, raw, filt = [], [], {k: [] for k in variants}
