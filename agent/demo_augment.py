@@ -18,8 +18,8 @@ its label for a made-up stack is what it would have done there).
 older boxes moved by one random offset, so the box is lost near a side as well as mid-image), and
 the heading turns at one random rate through those steps. The PID's search is a function of them
 (the side the last box was on, the rate the heading turns at), but its demonstrations hold few
-searches: the policy shipped 2026-12-18 kept turning clockwise at 0.66-0.97 of the limit for a
-heading already turning the other way, once the box had left the stack.
+searches: once the box had left the stack, the policy shipped 2026-12-18 turned clockwise (+0.27
+of the limit) for a heading turning anticlockwise at 0.2 of it (tests/test_policy_shipped.py).
 """
 
 from __future__ import annotations

@@ -17,9 +17,10 @@ clamped (anti-windup) to +-integral_limit in action units. Derivatives are of th
 
 Box lost: lateral 0, forward at ``lost_forward`` x the last (non-negative) forward
 command (coast on after the intruder rather than stop and let it escape), and yaw at ``search_yaw``
-towards the side the box left by (optionally graded: ``search_edge``, below). The side: the side of the newest box still in the 5-step stack, else the way
-the heading is already turning (from the stack's yaw), else the last side seen (clockwise if never
-seen) - the intruder most likely left the view on that side. If the last box was near the top or
+(optionally graded: ``PidGains.search_edge``) towards the side the box left by: the side of the
+newest box still in the 5-step stack, else the way the heading is already turning (from the
+stack's yaw), else the last side seen (clockwise if never seen) - the intruder most likely left
+the view on that side. If the last box was near the top or
 bottom edge, also climb / descend at ``search_vertical`` while that box is in the stack,
 then at ``search_vertical_decay`` x the vertical speed flown (so it dies away); else vertical 0. After a
 head-on pass the intruder is often above or below the 74 deg vertical field of view, and a turn
