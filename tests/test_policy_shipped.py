@@ -73,7 +73,8 @@ def test_the_pid_search_keeps_turning_the_way_the_heading_turns() -> None:
 
 @pytest.mark.xfail(strict=True, reason="known flaw of the policy shipped 2026-12-18: once the box has left "
                    "the stack it turns clockwise for a heading turning anticlockwise at 0.2 of the limit "
-                   "(docs/policy.md, 'Searching after a loss'; chase train --bc-lost-copies fixes the clone)")
+                   "(docs/policy.md, 'Searching after a loss': --bc-lost-copies fixed the clone's search, "
+                   "but that clone tracked fewer vision episodes)")
 def test_the_shipped_search_keeps_turning_the_way_the_heading_turns(shipped) -> None:
     for rate in (-1.0, -0.2, 0.2, 1.0):
         assert np.sign(_act(shipped, _searching(rate))[3]) == np.sign(rate), rate
