@@ -61,6 +61,10 @@ def box_filter_setting_arg(text: str) -> tuple[str, object]:
             value = kind(raw)
     except ValueError:
         raise argparse.ArgumentTypeError(f"box filter {key} takes a {kind.__name__}, got {raw!r}") from None
+    try:
+        BoxFilterConfig(**{key: value})
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
     return key, value
 
 

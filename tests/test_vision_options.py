@@ -81,7 +81,9 @@ def test_the_larger_input_gets_its_own_threshold_and_a_near_detector() -> None:
     ("--detector-threshold", "1.5"), ("--detector-threshold", "0"), ("--jpeg-quality", "101"),
     ("--weak-threshold", "-0.1"), ("--weak-threshold", "1"),
     ("--box-filter", "no_such_setting=1"), ("--box-filter", "takeover_hits"), ("--box-filter", "takeover_hits=x"),
-    ("--box-filter", "hold_size_when_coasting=maybe"),
+    ("--box-filter", "hold_size_when_coasting=maybe"), ("--box-filter", "gate_chi2=-1"),
+    ("--box-filter", "coast_velocity_decay=1.5"), ("--box-filter", "gate_size_ratio=0.5"),
+    ("--box-filter", "max_coast=nan"),
 ])
 def test_bad_vision_options_are_refused(argv, capsys) -> None:
     with pytest.raises(SystemExit):

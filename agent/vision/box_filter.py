@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -100,6 +100,25 @@ class BoxFilterConfig:
     # Both together (against 0 / 0), shipped policy, episodes 1-60: tracked by the truth 39 against
     # 36, truly in view +3.4 points per episode (se 1.6), mean distance -2.1 m (se 1.0).
     takeover_hits: int = 3
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, bool):
+                continue
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"BoxFilterConfig.{f.name} must be finite and >= 0, got {value!r}")
+        for name in ("gate_chi2", "min_size"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"BoxFilterConfig.{name} must be > 0, got {getattr(self, name)!r}")
+        for name in ("confirm_hits", "report_hits"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"BoxFilterConfig.{name} must be >= 1, got {getattr(self, name)!r}")
+        if self.coast_velocity_decay > 1:
+            raise ValueError(f"BoxFilterConfig.coast_velocity_decay must be within 0..1, got {self.coast_velocity_decay!r}")
+        for name in ("floor_size_ratio", "gate_size_ratio"):
+            if 0 < getattr(self, name) < 1:
+                raise ValueError(f"BoxFilterConfig.{name} must be 0 (off) or >= 1, got {getattr(self, name)!r}")
 
 
 @dataclass(frozen=True)
