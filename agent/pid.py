@@ -145,9 +145,14 @@ class PidPolicy:
         ``chase train --demo-episodes``)."""
         if errors is not None:
             return math.copysign(1.0, errors[0]) if errors[0] != 0.0 else self.last_direction
-        turn = float(rows[-1, 7] - rows[-2, 7]) if len(rows) > 1 else 0.0
-        turn = (turn + 1.0) % 2.0 - 1.0  # wrap the heading difference to [-1, 1)
+        turn = self._heading_turn(rows)
         return math.copysign(1.0, turn) if abs(turn) > 1e-3 else self.last_direction
+
+    @staticmethod
+    def _heading_turn(rows: np.ndarray) -> float:
+        """The heading change over the newest step (yaw is row index 7, in units of pi), wrapped to [-1, 1)."""
+        turn = float(rows[-1, 7] - rows[-2, 7]) if len(rows) > 1 else 0.0
+        return (turn + 1.0) % 2.0 - 1.0
 
     def _search_yaw(self, rows: np.ndarray, errors: tuple[float, float, float] | None) -> float:
         """How fast to turn while lost (a magnitude; ``_search_direction`` gives the sign), from the
@@ -160,9 +165,7 @@ class PidPolicy:
             return g.search_yaw if g.search_edge <= 0 else g.search_yaw * min(1.0, abs(errors[2]) / g.search_edge)
         if g.search_ramp <= 0 and g.search_min_yaw <= 0:
             return g.search_yaw
-        turn = float(rows[-1, 7] - rows[-2, 7]) if len(rows) > 1 else 0.0
-        turn = (turn + 1.0) % 2.0 - 1.0
-        flown = abs(turn) * 180.0 / (g.dt * g.search_full_rate_dps)  # normalised yaw rate
+        flown = abs(self._heading_turn(rows)) * 180.0 / (g.dt * g.search_full_rate_dps)  # normalised yaw rate
         return float(np.clip(flown + g.search_ramp, g.search_min_yaw, g.search_yaw))
 
     @staticmethod

@@ -195,7 +195,7 @@ def add_close_views(agent: Any, args: argparse.Namespace) -> int:
     """``--bc-close-copies``: the demonstration states seen nearer, labelled by the PID; returns how many."""
     from agent.demo_augment import closer_views
 
-    return _add_views(agent, args, lambda recorded, rng: closer_views(recorded, rng), args.bc_close_copies, 20)
+    return _add_views(agent, args, closer_views, args.bc_close_copies, 20)
 
 
 def add_lost_views(agent: Any, args: argparse.Namespace) -> int:

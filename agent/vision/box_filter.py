@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
@@ -297,9 +297,9 @@ class BoxFilter:
                 return False
             self._challenger = BoxFilter(_challenger_config(c))
         challenger = self._challenger
-        if challenger.update(dets, dt=dt) is None or challenger.misses > 0:
-            if not challenger.active or challenger.misses > 0:
-                self._challenger = None  # a challenger must be matched every frame
+        challenger.update(dets, dt=dt)
+        if not challenger.active or challenger.misses > 0:
+            self._challenger = None  # a challenger must be matched every frame
             return False
         if challenger.hits < c.takeover_hits:
             return False
@@ -328,8 +328,6 @@ class BoxFilter:
 
 def _challenger_config(config: BoxFilterConfig) -> BoxFilterConfig:
     """A challenger is a plain short-coast track: no challenger of its own, no long coast."""
-    from dataclasses import replace
-
     return replace(config, takeover_hits=0, long_coast_hits=1 << 30, report_hits=1)
 
 
