@@ -11,13 +11,17 @@ import contextlib
 import logging
 import tempfile
 from pathlib import Path
-from typing import Iterator
+from typing import TYPE_CHECKING, Iterator
 
 from agent.action import ActionScale, AltitudeFloor, min_altitude_arg
 from agent.env import ChaseEnv, EnvConfig
 from agent.reward import RewardConfig
 from agent.sitl_process import PAPER_MISSION, SitlOptions, SitlProcess
+from agent.settings_arg import apply_settings, setting_parser
 from agent.vision_args import add_camera_size_argument, add_vision_arguments, weak_threshold_or_none
+
+if TYPE_CHECKING:
+    from agent.pid import PidGains
 
 log = logging.getLogger(__name__)
 
@@ -52,6 +56,24 @@ def add_env_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--max-steps", type=int, default=750, help="steps per episode (time limit)")
     g.add_argument("--min-altitude", type=min_altitude_arg, default=0.0, metavar="M",
                    help="never command the chaser below M metres above home (default 0: off, as the paper)")
+    add_pid_gain_argument(g)
+
+
+def add_pid_gain_argument(group: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
+    """``--pid-gain KEY=VALUE``: the PID's settings (``--policy pid``, and ``chase train``'s teacher)."""
+    from agent.pid import PidGains
+
+    group.add_argument("--pid-gain", type=setting_parser(PidGains, "PID gain"), action="append", default=[],
+                       metavar="KEY=VALUE",
+                       help="override a PID setting (agent.pid.PidGains) for --policy pid and for chase train's "
+                            "demonstrations, e.g. --pid-gain search_edge=0.6 (repeatable)")
+
+
+def pid_gains_from_args(args: argparse.Namespace) -> "PidGains":
+    """``PidGains`` at the control period with ``--pid-gain`` applied."""
+    from agent.pid import PidGains
+
+    return apply_settings(PidGains, getattr(args, "pid_gain", ()), dt=getattr(args, "control_period", 0.1))
 
 
 def env_config_from_args(args: argparse.Namespace, url: str) -> EnvConfig:

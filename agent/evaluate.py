@@ -46,7 +46,7 @@ import numpy as np
 
 from agent import mavlink_numbers as wc
 from agent.action import ActionScale
-from agent.config import add_env_arguments, detector_problem, env_config_from_args, open_env
+from agent.config import add_env_arguments, detector_problem, env_config_from_args, open_env, pid_gains_from_args
 from agent.env import EnvConfig
 from agent.logging_utils import (ENDURANCE_STEPS_CSV, EVAL_COLUMNS, EVAL_CSV, EVAL_STEPS_CSV, STEP_COLUMNS,
                                  CsvLogger)
@@ -257,7 +257,7 @@ def load_policy_and_settings(spec: str, args: argparse.Namespace) -> tuple[Any, 
     """The policy, and the action scale it was trained with (from checkpoint metadata), if known."""
     from agent.policy import load_policy
 
-    policy = load_policy(spec, torch_threads=1)
+    policy = load_policy(spec, pid_gains=pid_gains_from_args(args), torch_threads=1)
     meta = getattr(policy, "metadata", None) or {}
     scale = ActionScale(**meta["action_scale"]) if "action_scale" in meta else None
     return policy, scale

@@ -55,7 +55,7 @@ import numpy as np
 
 from agent import mavlink_numbers as wc
 from agent.action import ActionScale
-from agent.config import add_env_arguments, detector_problem, env_config_from_args, open_env
+from agent.config import add_env_arguments, detector_problem, env_config_from_args, open_env, pid_gains_from_args
 from agent.logging_utils import TRAIN_COLUMNS, TRAIN_CSV, CsvLogger
 from agent.observation import NO_BOX
 
@@ -158,9 +158,9 @@ def demo_seed(seed: int, episode: int) -> int:
 
 def demonstrator(args: argparse.Namespace) -> Any:
     """The PID that flies the demonstrations and labels every BC state (one teacher for all of them)."""
-    from agent.pid import PidGains, PidPolicy
+    from agent.pid import PidPolicy
 
-    return PidPolicy(PidGains(dt=args.control_period))
+    return PidPolicy(pid_gains_from_args(args))
 
 
 def collect_demonstrations(env: Any, agent: Any, args: argparse.Namespace) -> list[dict[str, Any]]:

@@ -6,6 +6,7 @@ import argparse
 
 from agent.boxsource import WEAK_THRESHOLD
 from agent.frames import DEFAULT_JPEG_QUALITY
+from agent.settings_arg import apply_settings, parse_setting
 
 # The camera a vision run asks of a SITL it starts, and the detector's input for it. Against 320x240
 # (the camera's own default and the size the detector was trained at), episodes 1-30 of
@@ -42,37 +43,16 @@ def add_box_filter_argument(group: argparse.ArgumentParser | argparse._ArgumentG
 
 def box_filter_setting_arg(text: str) -> tuple[str, object]:
     """``KEY=VALUE`` for one ``BoxFilterConfig`` field, the value converted to the field's type."""
-    import dataclasses
-
     from agent.vision.box_filter import BoxFilterConfig
 
-    key, sep, raw = text.partition("=")
-    key = key.strip().replace("-", "_")
-    fields = {f.name: f for f in dataclasses.fields(BoxFilterConfig)}
-    if not sep or key not in fields:
-        raise argparse.ArgumentTypeError(f"expected KEY=VALUE with KEY one of {', '.join(sorted(fields))}; got {text!r}")
-    kind = type(getattr(BoxFilterConfig(), key))
-    try:
-        if kind is bool:
-            if raw.strip().lower() not in ("1", "0", "true", "false", "yes", "no", "on", "off"):
-                raise ValueError(raw)
-            value: object = raw.strip().lower() in ("1", "true", "yes", "on")
-        else:
-            value = kind(raw)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"box filter {key} takes a {kind.__name__}, got {raw!r}") from None
-    try:
-        BoxFilterConfig(**{key: value})
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
-    return key, value
+    return parse_setting(BoxFilterConfig, text, "box filter")
 
 
 def box_filter_config(settings: list[tuple[str, object]] | tuple[tuple[str, object], ...]) -> "BoxFilterConfig":
     """The default ``BoxFilterConfig`` with ``--box-filter`` settings applied (later ones win)."""
     from agent.vision.box_filter import BoxFilterConfig
 
-    return BoxFilterConfig(**dict(settings))
+    return apply_settings(BoxFilterConfig, settings)
 
 
 def add_camera_size_argument(group: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:

@@ -28,6 +28,8 @@ class TrackerModel:
     min_box_px: boxes narrower than this are never reported (below any detector's reach).
     min_visible_fraction: a box clipped by the image edge to less than this is missed.
     false_alarm_probability: chance per frame of a spurious box when nothing true is reported.
+    max_hidden_share: a target with more than this share of it behind the scene's tree crowns is
+        missed (the caller measures the share: ``CameraComponentConfig.tracker_occlusion``).
     centre_sigma_px / size_sigma_fraction: Gaussian jitter on the centre and on width/height.
     """
 
@@ -39,10 +41,11 @@ class TrackerModel:
     false_alarm_probability: float = 0.002
     centre_sigma_px: float = 0.6
     size_sigma_fraction: float = 0.05
+    max_hidden_share: float = 0.5
 
     def __post_init__(self) -> None:
         for name in ("miss_probability", "small_miss_probability", "false_alarm_probability",
-                     "min_visible_fraction"):
+                     "min_visible_fraction", "max_hidden_share"):
             v = getattr(self, name)
             if not 0.0 <= v <= 1.0:
                 raise ValueError(f"TrackerModel.{name} must be within 0..1, got {v}")
@@ -59,8 +62,10 @@ class TrackerReport:
     false_alarm: bool = False
 
 
-def track(model: TrackerModel, truth: TruthBox, width: int, height: int, rng: np.random.Generator) -> TrackerReport:
-    """One frame's report. Draws a fixed number of random values per call, so a seed gives one sequence."""
+def track(model: TrackerModel, truth: TruthBox, width: int, height: int, rng: np.random.Generator,
+          hidden_share: float = 0.0) -> TrackerReport:
+    """One frame's report; ``hidden_share``: how much of the target the scene hides (0: none, or not
+    looked at). Draws a fixed number of random values per call, so a seed gives one sequence."""
     u_miss, u_fa = rng.random(2)
     noise = rng.standard_normal(4)
     fa = rng.random(3)
@@ -71,7 +76,7 @@ def track(model: TrackerModel, truth: TruthBox, width: int, height: int, rng: np
         if w < model.small_box_px:
             miss_p = max(miss_p, model.small_miss_probability)
         reported = (w >= model.min_box_px and truth.visible_fraction >= model.min_visible_fraction
-                    and u_miss >= miss_p)
+                    and u_miss >= miss_p and not hidden_share > model.max_hidden_share)
         if reported:
             cx = (x0 + x1) / 2 + noise[0] * model.centre_sigma_px
             cy = (y0 + y1) / 2 + noise[1] * model.centre_sigma_px

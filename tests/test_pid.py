@@ -167,3 +167,28 @@ def test_the_default_search_turns_at_full_rate():
     assert PidPolicy().act(_lost_after(square(0.52, 0.5)))[3] == pytest.approx(1.0)
     assert PidPolicy().act(_lost_turning(0.2))[3] == pytest.approx(1.0)
     assert PidPolicy().act(_lost_turning(-0.2))[3] == pytest.approx(-1.0)
+
+
+def test_pid_gain_settings_reach_the_pid_of_eval_train_and_fly() -> None:
+    """``--pid-gain KEY=VALUE``: typed, checked by the parser, over the control period's gains."""
+    import argparse
+
+    from agent.config import add_env_arguments, pid_gains_from_args
+    from agent.fly import add_arguments as add_fly_arguments
+    from agent.policy import load_policy
+
+    parser = argparse.ArgumentParser()
+    add_env_arguments(parser)
+    args = parser.parse_args(["--control-period", "0.05", "--pid-gain", "search-edge=0.6",
+                              "--pid-gain", "hold_heading_on_vertical_exit=off", "--pid-gain", "search_edge=0.4"])
+    gains = pid_gains_from_args(args)
+    assert gains.dt == 0.05 and gains.search_edge == 0.4 and gains.hold_heading_on_vertical_exit is False
+    assert gains.yaw_kp == PidGains().yaw_kp
+    assert load_policy("pid", pid_gains=gains).gains == gains
+    assert pid_gains_from_args(parser.parse_args([])) == PidGains(dt=0.1)
+    for bad in ("no_such_gain=1", "yaw_kp", "yaw_kp=fast", "hold_heading_on_vertical_exit=maybe"):
+        with pytest.raises(SystemExit):
+            parser.parse_args(["--pid-gain", bad])
+    fly = argparse.ArgumentParser()
+    add_fly_arguments(fly)
+    assert pid_gains_from_args(fly.parse_args(["--pid-gain", "lost_forward=1"])).lost_forward == 1.0

@@ -324,3 +324,22 @@ def test_a_matched_track_drops_its_challenger() -> None:
     assert not f.update([_det(160.0, 120.0, 34.0, 18.7)]).coasted  # the track itself again
     out = f.update([_det(284.0, 60.0, 30.0, 16.0)])  # the challenger starts over: no takeover
     assert out.coasted and abs((out.box_px[0] + out.box_px[2]) / 2 - 160.0) < 5.0
+
+
+def test_a_tentative_track_coasts_only_tentative_coast_frames() -> None:
+    """A one-detection track is as likely a false alarm: with tentative_coast=0 it is gone at its
+    first miss, while a confirmed track still coasts max_coast frames."""
+    f = BoxFilter(BoxFilterConfig(tentative_coast=0))
+    assert f.update([_det(100, 100)]) is not None
+    assert f.update([]) is None and not f.active
+    f.update([_det(100, 100)])
+    f.update([_det(101, 100)])  # confirmed (confirm_hits=2)
+    assert all(f.update([]) is not None for _ in range(5))
+    assert f.update([]) is None
+    # the default keeps the old behaviour: a tentative track coasts like any other
+    d = BoxFilter()
+    d.update([_det(100, 100)])
+    assert all(d.update([]) is not None for _ in range(d.config.max_coast))
+    assert d.update([]) is None
+    with pytest.raises(ValueError):
+        BoxFilterConfig(tentative_coast=-1)

@@ -100,6 +100,9 @@ class BoxFilterConfig:
     # Both together (against 0 / 0), shipped policy, episodes 1-60: tracked by the truth 39 against
     # 36, truly in view +3.4 points per episode (se 1.6), mean distance -2.1 m (se 1.0).
     takeover_hits: int = 3
+    # Frames a tentative track (fewer than ``confirm_hits`` matched detections: as likely a false
+    # alarm as the intruder) may coast before it is dropped; capped at ``max_coast``.
+    tentative_coast: int = 5
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -310,6 +313,8 @@ class BoxFilter:
 
     def _coast_limit(self) -> int:
         c = self.config
+        if self.hits < c.confirm_hits:
+            return min(c.max_coast, c.tentative_coast)
         return max(c.max_coast, c.long_coast) if self.hits >= c.long_coast_hits else c.max_coast
 
     def _start_on_best(self, dets: list[Detection]) -> FilteredBox | None:

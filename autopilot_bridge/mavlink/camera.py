@@ -32,7 +32,9 @@ from autopilot_bridge.mavlink.dialect import MAVLinkMessage, mavlink
 from autopilot_bridge.mavlink.view import euler_to_quaternion
 from autopilot_bridge.tracker_model import TrackerModel, track
 from flightsim.render.camera import CameraConfig
+from flightsim.render.frames import euler_to_matrix
 from flightsim.render.intruder import hull_points, mesh_edges, quad_soup
+from flightsim.render.line_of_sight import CrownOcclusion, outline_points
 from flightsim.render.truth import IntruderProjector, TruthBox
 from flightsim.state import Pose
 
@@ -60,6 +62,9 @@ class CameraComponentConfig:
     scene_seed: int = 0
     vary_scene_on_reset: bool = False  # rebuild the scene from each episode's seed (costs ~0.1-1 s)
     tracker: TrackerModel = field(default_factory=TrackerModel)
+    # The tracker misses an intruder the scene's tree crowns hide (``flightsim.render.line_of_sight``,
+    # the same trees the frames draw); off: it sees through them, as the projected truth does.
+    tracker_occlusion: bool = False
     vendor: str = "chase-sitl"
     model: str = "SimCam 320"
 
@@ -96,6 +101,8 @@ class CameraComponent(Component):
         quad = quad_soup()
         points = hull_points(quad)
         self._projector = IntruderProjector(points, mesh_edges(quad, points))
+        self._outline_body = outline_points(points)
+        self._crowns: CrownOcclusion | None = None  # built on the first tracker report that needs it
 
     # --- identity ---------------------------------------------------------------------------
     def heartbeat(self) -> MAVLinkMessage:
@@ -204,6 +211,7 @@ class CameraComponent(Component):
         self._rng = np.random.default_rng(seed)
         if self.config.vary_scene_on_reset and seed != self._scene_seed:
             self._scene_seed = seed
+            self._crowns = None
             if self._renderer is not None:
                 self._renderer.set_scene(seed)
 
@@ -222,11 +230,22 @@ class CameraComponent(Component):
         chaser, intruder = self._poses()
         return self._projector.truth(self.config.camera, chaser, intruder)
 
+    def hidden_share(self, chaser: Pose, intruder: Pose) -> float:
+        """The share of the intruder's outline the scene's tree crowns hide from the camera."""
+        if self._crowns is None:
+            from flightsim.render.scene import SceneConfig, build_scene
+
+            self._crowns = CrownOcclusion(build_scene(SceneConfig(seed=self._scene_seed)).trees)
+        points = np.asarray(intruder.position_ned) + self._outline_body @ euler_to_matrix(intruder.euler).T
+        return self._crowns.hidden_share(chaser.position_ned, points)
+
     def _report(self, now_s: float, *, advance_rng: bool = True) -> tuple[float, float, float, float] | None:
-        truth = self.truth()
+        chaser, intruder = self._poses()
+        truth = self._projector.truth(self.config.camera, chaser, intruder)
+        hidden = self.hidden_share(chaser, intruder) if self.config.tracker_occlusion and truth.in_view else 0.0
         rng = self._rng if advance_rng else np.random.default_rng(int(now_s * 1000))
         c = self.config.camera
-        return track(self.config.tracker, truth, c.width, c.height, rng).box
+        return track(self.config.tracker, truth, c.width, c.height, rng, hidden).box
 
     def _tracking_status(self, box: tuple[float, float, float, float] | None) -> MAVLinkMessage:
         nan = float("nan")
@@ -305,6 +324,9 @@ def add_arguments(p) -> None:  # noqa: ANN001 - argparse parser
                    help="on-board tracker: miss probability per frame (default %(default)s)")
     g.add_argument("--tracker-false-alarm", type=float, default=_DEFAULT_TRACKER.false_alarm_probability,
                    help="on-board tracker: false-alarm probability per frame (default %(default)s)")
+    g.add_argument("--tracker-occlusion", action="store_true",
+                   help="on-board tracker: miss an intruder more than half hidden by the scene's tree crowns "
+                        "(default: it sees through them)")
 
 
 def config_from_args(mode: str, args) -> CameraComponentConfig:  # noqa: ANN001 - argparse namespace
@@ -315,7 +337,8 @@ def config_from_args(mode: str, args) -> CameraComponentConfig:  # noqa: ANN001 
     tracker = TrackerModel(miss_probability=get("tracker_miss", _DEFAULT_TRACKER.miss_probability),
                            false_alarm_probability=get("tracker_false_alarm", _DEFAULT_TRACKER.false_alarm_probability))
     return CameraComponentConfig(mode=mode, camera=camera, scene_seed=get("scene_seed", 0),
-                                 vary_scene_on_reset=get("vary_scene", False), tracker=tracker)
+                                 vary_scene_on_reset=get("vary_scene", False), tracker=tracker,
+                                 tracker_occlusion=get("tracker_occlusion", False))
 
 
 class _CameraResetHook:

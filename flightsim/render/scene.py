@@ -46,12 +46,14 @@ class CarTrack:
 
 @dataclass
 class Trees:
-    """Tree trunks/crowns as cylinders, for line-of-sight checks: (n, e, base_down, height, radius)."""
+    """Where the trees stand, for line-of-sight checks (``flightsim.render.line_of_sight``):
+    (n, e), base_down (the ground under each), height, radius (0.3 x the width) and which are conifers."""
 
     ne: np.ndarray
     base_down: np.ndarray
     height: np.ndarray
     radius: np.ndarray
+    conifer: np.ndarray | None = None  # bool per tree; None: unknown (treated as conifers)
 
 
 @dataclass
@@ -286,7 +288,7 @@ def _forest(cfg: SceneConfig, terrain: Terrain, light: Lighting, rng: np.random.
     pos = np.concatenate(positions)
     rgba = np.concatenate([np.concatenate(colours), np.ones((len(pos), 1))], axis=1)
     mesh = (pos.astype(np.float32), rgba.astype(np.float32), np.concatenate(indices).astype(np.uint32))
-    trees = Trees(np.stack([n, e], axis=1), -up, height, width * 0.3)
+    trees = Trees(np.stack([n, e], axis=1), -up, height, width * 0.3, kind == 0)
     return mesh, trees
 
 
