@@ -9,6 +9,7 @@ asserted.
     python bench/bench_env.py --source vision --steps 300                       # 640x480, the default
     python bench/bench_env.py --source vision --steps 300 --camera-size 320x240  # the camera's own default
     python bench/bench_env.py --fake   # the agent side alone, against the kinematic test peer
+    python bench/bench_env.py --source tracker --sitl-arg=--tracker-occlusion   # the tracker behind trees
 """
 
 from __future__ import annotations
@@ -78,6 +79,8 @@ def main() -> int:
     p.add_argument("--camera-size", type=detector_input_arg, default=VISION_CAMERA_SIZE, metavar="WxH",
                    help="vision: the SITL camera's resolution, and the detector's input (default 640x480, "
                         "as chase eval --source vision)")
+    p.add_argument("--sitl-arg", action="append", default=[], metavar="ARG",
+                   help="extra argument for the SITL it starts (repeatable, e.g. --sitl-arg=--tracker-occlusion)")
     p.add_argument("--camera-fps", type=float, default=None,
                    help="vision: the SITL camera's frames per simulated second (default: the SITL's 15)")
     args = p.parse_args()
@@ -103,7 +106,7 @@ def main() -> int:
                                        camera_size=args.camera_size if args.source == "vision" else None,
                                        camera_fps=args.camera_fps if args.source == "vision" else None,
                                        mission=str(PAPER_MISSION), state_dir=Path(f"/tmp/bench-env-I{inst}"),
-                                       log_path=Path(f"/tmp/bench-env-I{inst}/sitl.log")))
+                                       log_path=Path(f"/tmp/bench-env-I{inst}/sitl.log"), extra=list(args.sitl_arg)))
         cfg.url = sitl.url
     detector = NullDetector() if args.detector == "none" else None
     cfg.detector_weights = None if args.detector in (None, "none") else args.detector
@@ -120,7 +123,7 @@ def main() -> int:
         if sim is not None:
             sim.terminate()
             sim.wait(5)
-    peer = "fake kinematic peer" if args.fake else "chase sitl --lockstep"
+    peer = "fake kinematic peer" if args.fake else " ".join(["chase sitl --lockstep", *args.sitl_arg])
     if args.source == "vision":
         st = env.source.receiver.stats
         size = "x".join(map(str, args.camera_size)) if not args.connect else "the camera's"
