@@ -27,6 +27,7 @@ CONIFER_CONES = ((0.15, 0.7, 0.33 * _HEX), (0.45, 1.0, 0.24 * _HEX))
 BROADLEAF_ELLIPSOID = (0.68, 0.34 * _ICO, 0.32 * _ICO)
 BASE_SINK_M = 0.3  # the renderer sinks each tree's base this far into the ground (slopes)
 WIDTH_PER_RADIUS = 1.0 / 0.3  # Trees.radius is 0.3 x the tree's width
+MAX_SAMPLES = 400
 
 
 class CrownOcclusion:
@@ -89,7 +90,8 @@ class CrownOcclusion:
         if not len(trees):
             return np.zeros(len(pts), dtype=bool)
         longest = float(np.max(np.linalg.norm(pts - eye, axis=1)))
-        k = max(2, int(math.ceil(longest / self.step_m)))
+        # at most MAX_SAMPLES along a line: a far intruder (100 m: 0.25 m steps) stays a few ms
+        k = min(max(2, int(math.ceil(longest / self.step_m))), MAX_SAMPLES)
         s = (np.arange(k) + 0.5) / k  # fractions along each line (the end points themselves left out)
         samples = eye + s[None, :, None] * (pts - eye)[:, None, :]  # (N, K, 3) NED
         return self._inside(samples, trees).any(axis=(1, 2))
