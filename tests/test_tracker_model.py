@@ -41,3 +41,16 @@ def test_same_seed_same_reports_and_bad_models_refused() -> None:
     assert a == b
     with pytest.raises(ValueError):
         TrackerModel(miss_probability=1.5)
+
+
+def test_a_target_hidden_by_the_scene_is_missed_past_max_hidden_share() -> None:
+    model = TrackerModel(miss_probability=0.0, false_alarm_probability=0.0)
+    assert track(model, SEEN, W, H, np.random.default_rng(3), hidden_share=0.5).box is not None
+    assert track(model, SEEN, W, H, np.random.default_rng(3), hidden_share=0.56).box is None
+    # the draws per call stay fixed, so the occlusion does not shift the rest of the noise sequence
+    a, b = np.random.default_rng(4), np.random.default_rng(4)
+    track(model, SEEN, W, H, a, hidden_share=1.0)
+    track(model, SEEN, W, H, b)
+    assert a.random() == b.random()
+    with pytest.raises(ValueError):
+        TrackerModel(max_hidden_share=1.5)
