@@ -3,7 +3,7 @@ description: >-
   The paper mission with a clear line of sight: the same speeds, random walk and sprint evasion as
   `paper`, but both drones start 18-24 m above home and the intruder wanders 20-30 m up, above the
   crowns of the scene's forest (its trees within 150 m of home reach 17.9 m at most for the
-  default --scene-seed 0), as the paper's drones flew with the forest in the background. `paper`
+  default --scene-seed 0), closer to the paper's world, whose forests are in the background. `paper`
   flies them at the treetops (6-20 m among 6-18 m trees), where crowns hide the intruder for
   seconds at a time (README, "The forest, not the detector").
 duration_s: 150
