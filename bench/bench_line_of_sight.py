@@ -24,7 +24,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from flightsim.render.camera import CameraConfig  # noqa: E402
-from flightsim.render.frames import euler_to_matrix  # noqa: E402
+from flightsim.render.frames import body_to_world  # noqa: E402
 from flightsim.render.line_of_sight import CrownOcclusion, outline_points  # noqa: E402
 from flightsim.render.scene import SceneConfig, build_scene  # noqa: E402
 from flightsim.render.truth import IntruderProjector  # noqa: E402
@@ -62,7 +62,7 @@ def main() -> int:
     t0 = time.perf_counter()
     hidden = 0
     for chaser, intruder in lines:
-        points = np.asarray(intruder.position_ned) + outline @ euler_to_matrix(intruder.euler).T
+        points = body_to_world(outline, intruder.position_ned, intruder.euler)
         hidden += crowns.hidden_share(chaser.position_ned, points) > 0.5
     t_los = time.perf_counter() - t0
     t0 = time.perf_counter()

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from flightsim.render.frames import euler_to_matrix
+from flightsim.render.frames import body_to_world
 from flightsim.render.line_of_sight import BROADLEAF_ELLIPSOID, CONIFER_CONES, CrownOcclusion, outline_points
 from flightsim.render.scene import SceneConfig, Trees, build_scene
 from flightsim.render.truth import IntruderProjector
@@ -21,7 +21,7 @@ def scene():
 
 
 def _outline(position: tuple[float, float, float], yaw: float = 0.0) -> np.ndarray:
-    return np.asarray(position) + outline_points(IntruderProjector.iris().points_body) @ euler_to_matrix((0, 0, yaw)).T
+    return body_to_world(outline_points(IntruderProjector.iris().points_body), position, (0.0, 0.0, yaw))
 
 
 def _one_tree(conifer: bool) -> Trees:

@@ -32,7 +32,7 @@ from autopilot_bridge.mavlink.dialect import MAVLinkMessage, mavlink
 from autopilot_bridge.mavlink.view import euler_to_quaternion
 from autopilot_bridge.tracker_model import TrackerModel, track
 from flightsim.render.camera import CameraConfig
-from flightsim.render.frames import euler_to_matrix
+from flightsim.render.frames import body_to_world
 from flightsim.render.intruder import hull_points, mesh_edges, quad_soup
 from flightsim.render.line_of_sight import CrownOcclusion, outline_points
 from flightsim.render.truth import IntruderProjector, TruthBox
@@ -236,8 +236,8 @@ class CameraComponent(Component):
             from flightsim.render.scene import SceneConfig, build_scene
 
             self._crowns = CrownOcclusion(build_scene(SceneConfig(seed=self._scene_seed)).trees)
-        points = np.asarray(intruder.position_ned) + self._outline_body @ euler_to_matrix(intruder.euler).T
-        return self._crowns.hidden_share(chaser.position_ned, points)
+        return self._crowns.hidden_share(chaser.position_ned,
+                                         body_to_world(self._outline_body, intruder.position_ned, intruder.euler))
 
     def _report(self, now_s: float, *, advance_rng: bool = True) -> tuple[float, float, float, float] | None:
         chaser, intruder = self._poses()

@@ -42,6 +42,11 @@ def euler_to_matrix(euler: tuple[float, float, float] | np.ndarray) -> np.ndarra
     return rot_z(yaw) @ rot_y(pitch) @ rot_x(roll)
 
 
+def body_to_world(points_body: np.ndarray, position_ned, euler) -> np.ndarray:
+    """(N, 3) body-frame points placed at a position (NED) and attitude (roll, pitch, yaw)."""
+    return np.asarray(position_ned, dtype=float) + np.asarray(points_body, dtype=float) @ euler_to_matrix(euler).T
+
+
 def pose_matrix(rotation: np.ndarray, position: np.ndarray) -> np.ndarray:
     """4x4 homogeneous transform from a 3x3 rotation and a translation."""
     m = np.eye(4)

@@ -16,17 +16,14 @@ import math
 
 import numpy as np
 
-from flightsim.render.scene import Trees
+from flightsim.render.scene import (BROADLEAF_CROWN, CONIFER_CROWN_CONES, TREE_BASE_SINK_M, TREE_RADIUS_PER_WIDTH,
+                                   Trees)
 
-# The near templates of ``scene._tree_templates`` in unit height (z up from the base) and width:
-# conifer cones (z0, z1, radius at z0) and the broadleaf ellipsoid (centre z, horizontal, vertical
-# radius). The templates' radii are their vertices'; a hexagonal cone's faces lie at 0.87 of that and
-# an icosahedron's at 0.79, so the solids here take the mean of the two (0.93, 0.90).
+# The scene's crowns as solids. Its radii are the models' vertices'; a hexagonal cone's faces lie at
+# 0.87 of that and an icosahedron's at 0.79, so the solids here take the mean of the two (0.93, 0.90).
 _HEX, _ICO = 0.93, 0.90
-CONIFER_CONES = ((0.15, 0.7, 0.33 * _HEX), (0.45, 1.0, 0.24 * _HEX))
-BROADLEAF_ELLIPSOID = (0.68, 0.34 * _ICO, 0.32 * _ICO)
-BASE_SINK_M = 0.3  # the renderer sinks each tree's base this far into the ground (slopes)
-WIDTH_PER_RADIUS = 1.0 / 0.3  # Trees.radius is 0.3 x the tree's width
+CONIFER_CONES = tuple((z0, z1, r0 * _HEX) for z0, z1, r0 in CONIFER_CROWN_CONES)
+BROADLEAF_ELLIPSOID = (BROADLEAF_CROWN[0], BROADLEAF_CROWN[1] * _ICO, BROADLEAF_CROWN[2] * _ICO)
 MAX_SAMPLES = 400
 
 
@@ -40,9 +37,9 @@ class CrownOcclusion:
         self.step_m = float(step_m)
         self.ne = np.asarray(trees.ne, dtype=float).reshape(-1, 2)
         self.height = np.asarray(trees.height, dtype=float)
-        self.width = np.asarray(trees.radius, dtype=float) * WIDTH_PER_RADIUS
+        self.width = np.asarray(trees.radius, dtype=float) * (1.0 / TREE_RADIUS_PER_WIDTH)
         # the up coordinate of each tree's (sunk) base
-        self.base_up = -(np.asarray(trees.base_down, dtype=float) + BASE_SINK_M)
+        self.base_up = -(np.asarray(trees.base_down, dtype=float) + TREE_BASE_SINK_M)
         conifer = trees.conifer if trees.conifer is not None else np.ones(len(self.height), dtype=bool)
         self.conifer = np.asarray(conifer, dtype=bool)
         self.reach = self.width * max(CONIFER_CONES[0][2], BROADLEAF_ELLIPSOID[1])  # widest crown radius

@@ -44,6 +44,15 @@ class CarTrack:
     color: tuple[float, float, float]
 
 
+# The near tree models' crowns in unit height (z up from the base) and unit width, shared with the
+# line-of-sight check (flightsim.render.line_of_sight): the conifer's two cones (z0, z1, radius at
+# z0) and the broadleaf's icosahedron (centre z, horizontal radius, vertical radius).
+CONIFER_CROWN_CONES = ((0.15, 0.7, 0.33), (0.45, 1.0, 0.24))
+BROADLEAF_CROWN = (0.68, 0.34, 0.32)
+TREE_BASE_SINK_M = 0.3  # each tree's base is sunk this far into the ground (slopes)
+TREE_RADIUS_PER_WIDTH = 0.3  # Trees.radius as a share of the tree's width
+
+
 @dataclass
 class Trees:
     """Where the trees stand, for line-of-sight checks (``flightsim.render.line_of_sight``):
@@ -219,14 +228,16 @@ def _tree_templates(near: bool) -> list[tuple[Soup, np.ndarray]]:
     trunk = (0.30, 0.22, 0.14)
     leaf = (1.0, 1.0, 1.0)  # placeholder albedo, replaced by the tree's foliage colour
     if near:
+        (z0, z1, r0), (z2, z3, r2) = CONIFER_CROWN_CONES
+        zc, rh, rv = BROADLEAF_CROWN
         conifer = Soup.concat([
             prism((0, 0, 0), (0, 0, 0.22), 0.05, 3, trunk, caps=False),
-            prism((0, 0, 0.15), (0, 0, 0.7), 0.33, 6, leaf, radius1=0.0),
-            prism((0, 0, 0.45), (0, 0, 1.0), 0.24, 6, leaf, radius1=0.0, caps=False),
+            prism((0, 0, z0), (0, 0, z1), r0, 6, leaf, radius1=0.0),
+            prism((0, 0, z2), (0, 0, z3), r2, 6, leaf, radius1=0.0, caps=False),
         ])
         broadleaf = Soup.concat([
             prism((0, 0, 0), (0, 0, 0.45), 0.06, 3, trunk, caps=False),
-            icosahedron((0, 0, 0.68), (0.34, 0.34, 0.32), leaf),
+            icosahedron((0, 0, zc), (rh, rh, rv), leaf),
         ])
     else:
         conifer = prism((0, 0, 0.0), (0, 0, 1.0), 0.3, 4, leaf, radius1=0.0, caps=False)
@@ -274,7 +285,7 @@ def _forest(cfg: SceneConfig, terrain: Terrain, light: Lighting, rng: np.random.
         world = np.stack([
             n[sel, None] + c * x - si * y,
             e[sel, None] + si * x + c * y,
-            -up[sel, None] + 0.3 - verts[:, 2] * height[sel, None],  # z up -> down; base sunk 0.3 m into slopes
+            -up[sel, None] + TREE_BASE_SINK_M - verts[:, 2] * height[sel, None],  # z up -> down; base sunk into slopes
         ], axis=-1)  # (T, V, 3)
         faces = faces[:, [0, 2, 1]]  # the z flip mirrors the geometry: keep faces counter-clockwise outward
         alb = np.where(leaf[None, :, None], foliage[kk][None, None] * tint[sel, None, :], albedo[None])
@@ -288,7 +299,7 @@ def _forest(cfg: SceneConfig, terrain: Terrain, light: Lighting, rng: np.random.
     pos = np.concatenate(positions)
     rgba = np.concatenate([np.concatenate(colours), np.ones((len(pos), 1))], axis=1)
     mesh = (pos.astype(np.float32), rgba.astype(np.float32), np.concatenate(indices).astype(np.uint32))
-    trees = Trees(np.stack([n, e], axis=1), -up, height, width * 0.3, kind == 0)
+    trees = Trees(np.stack([n, e], axis=1), -up, height, width * TREE_RADIUS_PER_WIDTH, kind == 0)
     return mesh, trees
 
 

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flightsim.render.camera import CameraConfig, CameraPose, camera_pose, project_gl
-from flightsim.render.frames import check_finite_pose, euler_to_matrix
+from flightsim.render.frames import body_to_world, check_finite_pose
 from flightsim.state import Pose
 
 Box = tuple[float, float, float, float]
@@ -62,7 +62,7 @@ class IntruderProjector:
     def silhouette_points(self, camera: CameraConfig, cam: CameraPose, intruder: Pose) -> np.ndarray:
         """(N, 2) pixel points whose bounds are the projected mesh's bounds (empty when all behind)."""
         pos, euler = check_finite_pose(intruder.position_ned, intruder.euler, "intruder")
-        world = pos + self.points_body @ euler_to_matrix(euler).T
+        world = body_to_world(self.points_body, pos, euler)
         p = cam.world_to_gl(world)
         depth = -p[:, 2]
         front = depth > camera.znear_m
