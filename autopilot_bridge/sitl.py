@@ -158,6 +158,9 @@ class Sitl:
         self._poll_every = max(1, int(round(LOCKSTEP_POLL_S * cfg.rate_hz)))
         self.player: Any = None
         self.mission: Any = None
+        # seed -> the obstacles (the drawn scene's trees) an episode's mission path steers round;
+        # set by the camera component, the owner of the scene
+        self.obstacles_for: Callable[[int], Any] | None = None
         if cfg.mission is not None:
             from missions.library import resolve
             from missions.loader import load_mission
@@ -266,7 +269,8 @@ class Sitl:
         if self.mission is not None:
             from missions.player import MissionPlayer
 
-            self.player = MissionPlayer(self.mission, seed, home=self.config.home)
+            obstacles = self.obstacles_for(seed) if self.obstacles_for is not None else None
+            self.player = MissionPlayer(self.mission, seed, home=self.config.home, obstacles=obstacles)
             try:
                 wind = self.player.wind_config()
                 self.world.config = dataclasses.replace(self.world.config, wind=wind)

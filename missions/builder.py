@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator
+from typing import Protocol
 
 import numpy as np
 
@@ -39,6 +40,21 @@ def limits_of(mission: Mission) -> Limits:
     return Limits(d.accel_mps2, d.lateral_accel_mps2, d.max_climb_mps, d.max_descent_mps, d.max_speed_mps)
 
 
+class Obstacles(Protocol):
+    """What a generated path steers round (``flightsim.render.obstacles.TreeObstacles``): NED metres."""
+
+    def blocked(self, p0_ned: np.ndarray, p1_ned: np.ndarray, clearance_m: float) -> bool: ...
+
+    def corner_blocked(self, a_ned: np.ndarray, vertex_ned: np.ndarray, b_ned: np.ndarray,
+                       clearance_m: float) -> bool: ...
+
+    def ceiling_up(self, p0_ned: np.ndarray, p1_ned: np.ndarray, clearance_m: float) -> float: ...
+
+
+# Headings a blocked random-walk step tries, in order, off the drawn one (turning the drawn way first).
+DETOUR_DEG = (0, 20, -20, 40, -40, 60, -60, 80, -80, 100, -100, 120, -120, 140, -140, 160, -160, 180)
+
+
 def _unit(heading: float) -> np.ndarray:
     return np.array([math.cos(heading), math.sin(heading), 0.0])
 
@@ -51,8 +67,9 @@ class PathBuilder:
     """Builds the intruder's path for one episode; all randomness comes from ``rng``, in leg order."""
 
     def __init__(self, mission: Mission, rng: np.random.Generator, episode_speed: float, *,
-                 home: GeoPoint, horizon_s: float) -> None:
+                 home: GeoPoint, horizon_s: float, obstacles: Obstacles | None = None) -> None:
         self.mission = mission
+        self.obstacles = obstacles
         self.rng = rng
         self.episode_speed = episode_speed
         self.home = home
@@ -180,9 +197,12 @@ class PathBuilder:
         max_turn = math.radians(leg.max_turn_deg)
         remaining = speed * leg.duration_s
         heading = self.heading
+        clearance = leg.tree_clearance_m if self.obstacles is not None else None
+        came_from: np.ndarray | None = None  # the previous step's start: its corner with the next is rounded
         while remaining > 1e-6:
             step = min(leg.step_m.draw(rng), remaining) if remaining > leg.step_m.lo else remaining
-            heading += float(rng.uniform(-max_turn, max_turn))
+            turn = float(rng.uniform(-max_turn, max_turn))
+            heading += turn
             target = self.pos[:2] + step * _unit(heading)[:2]
             if np.linalg.norm(target - centre) > leg.radius_m:
                 # Turn back towards the centre (still within the turn limit's spirit: a random offset).
@@ -193,7 +213,42 @@ class PathBuilder:
             alt = leg.alt_m.draw(rng)
             climb = float(np.clip(alt - (-self.pos[2]), -0.25 * step, 0.25 * step))  # gentle slopes
             remaining -= step
-            yield self._line_to(np.array([target[0], target[1], self.pos[2] - climb]), speed, index, yaw)
+            end = np.array([target[0], target[1], self.pos[2] - climb])
+            if clearance is not None:
+                heading, end, over = self._detour(heading, end, step, centre, leg.radius_m, clearance,
+                                                  1.0 if turn >= 0 else -1.0, came_from)
+                if over is not None:  # no way round within the walk's radius: stop, climb over, go on
+                    yield Hold(self.pos.copy(), 0.0, index, yaw)  # (a stop: no corner to round)
+                    yield from self._vertical(-over, speed, index, yaw)
+                    yield Hold(self.pos.copy(), 0.0, index, yaw)
+                    came_from = None
+                else:
+                    came_from = self.pos.copy()
+            yield self._line_to(end, speed, index, yaw)
+
+    def _detour(self, heading: float, end: np.ndarray, step: float, centre: np.ndarray, radius: float,
+                clearance: float, side: float, came_from: np.ndarray | None
+                ) -> tuple[float, np.ndarray, float | None]:
+        """The first heading off the drawn one whose step, and the rounded corner into it, clear the trees
+        (staying within ``radius``): (heading, end point, None); if none does, the drawn step at a
+        height over its trees (up, m) as the third value."""
+        assert self.obstacles is not None
+        for offset in DETOUR_DEG:
+            h = heading + side * math.radians(offset)
+            xy = self.pos[:2] + step * _unit(h)[:2] if offset else end[:2]
+            if offset and np.linalg.norm(xy - centre) > radius:
+                continue
+            candidate = np.array([xy[0], xy[1], end[2]])
+            if self.obstacles.blocked(self.pos, candidate, clearance):
+                continue
+            # path.smooth rounds the corner within 45 % of either line: inside this triangle
+            if came_from is not None and self.obstacles.corner_blocked(
+                    self.pos + 0.45 * (came_from - self.pos), self.pos, self.pos + 0.45 * (candidate - self.pos),
+                    clearance):
+                continue
+            return h, candidate, None
+        over = max(self.obstacles.ceiling_up(self.pos, end, clearance), -float(self.pos[2]), -float(end[2]))
+        return heading, np.array([end[0], end[1], -over]), over
 
     def _route(self, leg: RouteLeg, index: int, yaw: float | None) -> Iterator[Piece]:
         speed = self._speed(leg.speed_mps)

@@ -20,7 +20,7 @@ import numpy as np
 from flightsim.geodesy import CMAC, GeoPoint
 from flightsim.state import Pose, VehicleState
 from flightsim.wind import WindConfig
-from missions.builder import PathBuilder, limits_of
+from missions.builder import Obstacles, PathBuilder, limits_of
 from missions.evasion import RATE_ACCEL_BUDGET_MPS2, EvasionController, TimeWarp
 from missions.path import Hold, Trajectory
 from missions.schema import Mission, SprintRule
@@ -75,9 +75,11 @@ class IntruderSetpoint:
 
 
 class MissionPlayer:
-    """One episode of a mission. ``seed`` None: the mission's ``seed``, else 0."""
+    """One episode of a mission. ``seed`` None: the mission's ``seed``, else 0. ``obstacles``: the trees
+    of the scene (``flightsim.render.obstacles.TreeObstacles``) that random walks steer round."""
 
-    def __init__(self, mission: Mission, seed: int | None = None, home: GeoPoint = CMAC) -> None:
+    def __init__(self, mission: Mission, seed: int | None = None, home: GeoPoint = CMAC,
+                 obstacles: Obstacles | None = None) -> None:
         self.mission = mission
         self.home = home
         self.seed = seed if seed is not None else (mission.seed if mission.seed is not None else 0)
@@ -90,7 +92,8 @@ class MissionPlayer:
 
         sprint = max((r.speed_factor for r in mission.evasion if isinstance(r, SprintRule)), default=1.0)
         horizon = mission.duration_s * sprint + HORIZON_MARGIN_S
-        builder = PathBuilder(mission, path_rng, self.episode_speed, home=home, horizon_s=horizon)
+        builder = PathBuilder(mission, path_rng, self.episode_speed, home=home, horizon_s=horizon,
+                              obstacles=obstacles)
         self.trajectory: Trajectory = builder.build(np.array(self._intruder_start.position_ned),
                                                     self._intruder_start.euler[2])
         vmax = max((t.vp for t in self.trajectory.timed if not isinstance(t.piece, Hold)), default=1.0)

@@ -392,6 +392,10 @@ class RandomWalkLeg(_Leg):
     alt_m: Altitude = Spread((8.0, 20.0))
     radius_m: Annotated[float, Field(ge=5.0, le=MAX_RANGE_M)] = 100.0
     seed: Annotated[int, Field(ge=0)] | None = None
+    # Keep this far (m) from the trees of the scene the camera draws, turning round or climbing over
+    # them as a drone must; null flies straight through (the walk before 2026-12-18). Without a
+    # camera there is no scene, so no trees to clear.
+    tree_clearance_m: Annotated[float, Field(ge=0.0, le=50.0)] | None = 2.0
 
 
 class RouteLeg(_Leg):

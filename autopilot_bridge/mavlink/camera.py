@@ -35,6 +35,7 @@ from flightsim.render.camera import CameraConfig
 from flightsim.render.frames import body_to_world
 from flightsim.render.intruder import hull_points, mesh_edges, quad_soup
 from flightsim.render.line_of_sight import CrownOcclusion, outline_points
+from flightsim.render.obstacles import TreeObstacles
 from flightsim.render.truth import IntruderProjector, TruthBox
 from flightsim.state import Pose
 
@@ -103,6 +104,7 @@ class CameraComponent(Component):
         self._projector = IntruderProjector(points, mesh_edges(quad, points))
         self._outline_body = outline_points(points)
         self._crowns: CrownOcclusion | None = None  # built on the first tracker report that needs it
+        self._obstacles: tuple[int, TreeObstacles] | None = None  # (scene seed, its trees)
 
     # --- identity ---------------------------------------------------------------------------
     def heartbeat(self) -> MAVLinkMessage:
@@ -229,6 +231,17 @@ class CameraComponent(Component):
     def truth(self) -> TruthBox:
         chaser, intruder = self._poses()
         return self._projector.truth(self.config.camera, chaser, intruder)
+
+    def tree_obstacles(self, seed: int) -> TreeObstacles:
+        """The trees of the scene episode ``seed`` will draw, as obstacles for the mission's path."""
+        scene_seed = seed if self.config.vary_scene_on_reset else self.config.scene_seed
+        cached = self._obstacles
+        if cached is None or cached[0] != scene_seed:
+            from flightsim.render.scene import SceneConfig, build_scene
+
+            trees = build_scene(SceneConfig(seed=scene_seed)).trees
+            self._obstacles = cached = (scene_seed, TreeObstacles.from_trees(trees))
+        return cached[1]
 
     def hidden_share(self, chaser: Pose, intruder: Pose) -> float:
         """The share of the intruder's outline the scene's tree crowns hide from the camera."""
@@ -376,6 +389,7 @@ def install(sitl, mode: str, args=None) -> CameraComponent:  # noqa: ANN001 - au
     sitl.endpoint.add(camera)
     sitl.add_step_hook(_CameraResetHook(camera))
     sitl.camera = camera
+    sitl.obstacles_for = camera.tree_obstacles
     if mode == "frames":
         # importing pyrender/OpenGL takes seconds (17 s measured under load): start it now, beside the
         # boot, instead of inside the first lockstep span that renders (a client's reset would time out)
