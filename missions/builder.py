@@ -51,8 +51,11 @@ class Obstacles(Protocol):
     def ceiling_up(self, p0_ned: np.ndarray, p1_ned: np.ndarray, clearance_m: float) -> float: ...
 
 
-# Headings a blocked random-walk step tries, in order, off the drawn one (turning the drawn way first).
+# Headings a blocked random-walk step tries, in order, off the drawn one (turning the drawn way first),
+# at the drawn length, then shorter (no shorter than DETOUR_MIN_STEP_M), before it climbs over.
 DETOUR_DEG = (0, 20, -20, 40, -40, 60, -60, 80, -80, 100, -100, 120, -120, 140, -140, 160, -160, 180)
+DETOUR_STEP_FRACTIONS = (1.0, 0.5, 0.25)
+DETOUR_MIN_STEP_M = 3.0
 
 
 def _unit(heading: float) -> np.ndarray:
@@ -230,23 +233,28 @@ class PathBuilder:
                 clearance: float, side: float, came_from: np.ndarray | None
                 ) -> tuple[float, np.ndarray, float | None]:
         """The first heading off the drawn one whose step, and the rounded corner into it, clear the trees
-        (staying within ``radius``): (heading, end point, None); if none does, the drawn step at a
-        height over its trees (up, m) as the third value."""
+        (staying within ``radius``), trying shorter steps when no full one does: (heading, end point,
+        None); if none does, the drawn step at a height over its trees (up, m) as the third value.
+        The remaining walk length is counted as drawn, so a short step only slows the walk's progress."""
         assert self.obstacles is not None
-        for offset in DETOUR_DEG:
-            h = heading + side * math.radians(offset)
-            xy = self.pos[:2] + step * _unit(h)[:2] if offset else end[:2]
-            if offset and np.linalg.norm(xy - centre) > radius:
-                continue
-            candidate = np.array([xy[0], xy[1], end[2]])
-            if self.obstacles.blocked(self.pos, candidate, clearance):
-                continue
-            # path.smooth rounds the corner within 45 % of either line: inside this triangle
-            if came_from is not None and self.obstacles.corner_blocked(
-                    self.pos + 0.45 * (came_from - self.pos), self.pos, self.pos + 0.45 * (candidate - self.pos),
-                    clearance):
-                continue
-            return h, candidate, None
+        climb = end[2] - self.pos[2]
+        for fraction in DETOUR_STEP_FRACTIONS:
+            if fraction < 1.0 and step * fraction < DETOUR_MIN_STEP_M:
+                break
+            for offset in DETOUR_DEG:
+                h = heading + side * math.radians(offset)
+                xy = self.pos[:2] + fraction * step * _unit(h)[:2] if offset or fraction < 1.0 else end[:2]
+                if (offset or fraction < 1.0) and np.linalg.norm(xy - centre) > radius:
+                    continue
+                candidate = np.array([xy[0], xy[1], end[2] if fraction == 1.0 else self.pos[2] + fraction * climb])
+                if self.obstacles.blocked(self.pos, candidate, clearance):
+                    continue
+                # path.smooth rounds the corner within 45 % of either line: inside this triangle
+                if came_from is not None and self.obstacles.corner_blocked(
+                        self.pos + 0.45 * (came_from - self.pos), self.pos,
+                        self.pos + 0.45 * (candidate - self.pos), clearance):
+                    continue
+                return h, candidate, None
         over = max(self.obstacles.ceiling_up(self.pos, end, clearance), -float(self.pos[2]), -float(end[2]))
         return heading, np.array([end[0], end[1], -over]), over
 

@@ -10,6 +10,7 @@ from flightsim.render.obstacles import TreeObstacles
 from flightsim.render.scene import SceneConfig, Trees, build_scene
 from missions.library import load
 from missions.loader import parse_mission
+from missions.path import Hold
 from missions.player import MissionPlayer
 
 
@@ -72,15 +73,18 @@ def test_a_random_walk_goes_round_a_wall_of_trees_or_over_it() -> None:
     grid = np.array([[n, e] for n in np.arange(15.0, 60.0, 9.0) for e in np.arange(-60.0, 61.0, 9.0)])
     grove = _trees(grid, np.full(len(grid), 14.0), np.full(len(grid), 2.5))
     assert grove.inside(free).any(), "the test's grove must stand in the free walk's way"
-    steered = _path(MissionPlayer(mission, 1, obstacles=grove))
+    steered_player = MissionPlayer(mission, 1, obstacles=grove)
+    steered = _path(steered_player)
     assert not grove.inside(steered).any()
+    assert not any(isinstance(tp.piece, Hold) and 0 < tp.t0 < steered_player.trajectory.duration - 1
+                   for tp in steered_player.trajectory.timed), "a grove with gaps is flown round, without stops"
     assert np.abs(steered[:, :2]).max() < 60 + 20 + 1  # still within one step of the walk's radius
     # No obstacles near the path: the walk is the same, bit for bit (the detours draw nothing).
     far = _trees([[500.0, 500.0]], [14.0], [2.5])
     assert np.array_equal(_path(MissionPlayer(mission, 1, obstacles=far)), free)
-    # A closed forest: nothing clears sideways, so the walk climbs over the canopy.
+    # A closed forest round the start: no step of 3 m or more clears sideways, so the walk climbs over.
     dense = np.array([[n, e] for n in np.arange(-80.0, 81.0, 5.0) for e in np.arange(-80.0, 81.0, 5.0)
-                      if max(abs(n), abs(e)) > 6])
+                      if max(abs(n), abs(e)) > 2])
     forest = _trees(dense, np.full(len(dense), 14.0), np.full(len(dense), 2.5))
     over = _path(MissionPlayer(mission, 1, obstacles=forest))
     assert not forest.inside(over).any() and (-over[:, 2]).max() > 14.0 + 2.0 - 0.1
