@@ -243,10 +243,14 @@ class PathBuilder:
                 break
             for offset in DETOUR_DEG:
                 h = heading + side * math.radians(offset)
-                xy = self.pos[:2] + fraction * step * _unit(h)[:2] if offset or fraction < 1.0 else end[:2]
-                if (offset or fraction < 1.0) and np.linalg.norm(xy - centre) > radius:
-                    continue
-                candidate = np.array([xy[0], xy[1], end[2] if fraction == 1.0 else self.pos[2] + fraction * climb])
+                if offset == 0 and fraction == 1.0:
+                    candidate = end  # the drawn step, already kept within the radius by the walk
+                else:
+                    xy = self.pos[:2] + fraction * step * _unit(h)[:2]
+                    if np.linalg.norm(xy - centre) > radius:
+                        continue
+                    down = end[2] if fraction == 1.0 else self.pos[2] + fraction * climb
+                    candidate = np.array([xy[0], xy[1], down])
                 if self.obstacles.blocked(self.pos, candidate, clearance):
                     continue
                 # path.smooth rounds the corner within 45 % of either line: inside this triangle

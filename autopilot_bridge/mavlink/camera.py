@@ -36,6 +36,7 @@ from flightsim.render.frames import body_to_world
 from flightsim.render.intruder import hull_points, mesh_edges, quad_soup
 from flightsim.render.line_of_sight import CrownOcclusion, outline_points
 from flightsim.render.obstacles import TreeObstacles
+from flightsim.render.scene import SceneConfig, Trees, build_scene
 from flightsim.render.truth import IntruderProjector, TruthBox
 from flightsim.state import Pose
 
@@ -104,7 +105,8 @@ class CameraComponent(Component):
         self._projector = IntruderProjector(points, mesh_edges(quad, points))
         self._outline_body = outline_points(points)
         self._crowns: CrownOcclusion | None = None  # built on the first tracker report that needs it
-        self._obstacles: tuple[int, TreeObstacles] | None = None  # (scene seed, its trees)
+        self._obstacles: tuple[int, TreeObstacles] | None = None  # (scene seed, its trees as obstacles)
+        self._trees: tuple[int, Trees] | None = None  # (scene seed, its trees): one scene build for both
 
     # --- identity ---------------------------------------------------------------------------
     def heartbeat(self) -> MAVLinkMessage:
@@ -232,23 +234,23 @@ class CameraComponent(Component):
         chaser, intruder = self._poses()
         return self._projector.truth(self.config.camera, chaser, intruder)
 
+    def _scene_trees(self, scene_seed: int) -> Trees:
+        """The trees of scene ``scene_seed`` (built without GL, ~0.1 s; the last one kept)."""
+        if self._trees is None or self._trees[0] != scene_seed:
+            self._trees = (scene_seed, build_scene(SceneConfig(seed=scene_seed)).trees)
+        return self._trees[1]
+
     def tree_obstacles(self, seed: int) -> TreeObstacles:
         """The trees of the scene episode ``seed`` will draw, as obstacles for the mission's path."""
         scene_seed = seed if self.config.vary_scene_on_reset else self.config.scene_seed
-        cached = self._obstacles
-        if cached is None or cached[0] != scene_seed:
-            from flightsim.render.scene import SceneConfig, build_scene
-
-            trees = build_scene(SceneConfig(seed=scene_seed)).trees
-            self._obstacles = cached = (scene_seed, TreeObstacles.from_trees(trees))
-        return cached[1]
+        if self._obstacles is None or self._obstacles[0] != scene_seed:
+            self._obstacles = (scene_seed, TreeObstacles.from_trees(self._scene_trees(scene_seed)))
+        return self._obstacles[1]
 
     def hidden_share(self, chaser: Pose, intruder: Pose) -> float:
         """The share of the intruder's outline the scene's tree crowns hide from the camera."""
         if self._crowns is None:
-            from flightsim.render.scene import SceneConfig, build_scene
-
-            self._crowns = CrownOcclusion(build_scene(SceneConfig(seed=self._scene_seed)).trees)
+            self._crowns = CrownOcclusion(self._scene_trees(self._scene_seed))
         return self._crowns.hidden_share(chaser.position_ned,
                                          body_to_world(self._outline_body, intruder.position_ned, intruder.euler))
 
@@ -276,7 +278,6 @@ class CameraComponent(Component):
 
         if self._renderer is None:
             from flightsim.render.renderer import ChaseRenderer
-            from flightsim.render.scene import SceneConfig
 
             self._renderer = ChaseRenderer(SceneConfig(seed=self._scene_seed), self.config.camera)
         chaser, intruder = self._poses()

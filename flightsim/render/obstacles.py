@@ -83,9 +83,9 @@ class TreeObstacles:
 
     def ceiling_up(self, p0_ned: np.ndarray, p1_ned: np.ndarray, clearance_m: float = 0.0) -> float:
         """Height above home (m) that clears, by ``clearance_m``, every tree under the segment's track."""
-        low = np.array(p0_ned, dtype=float), np.array(p1_ned, dtype=float)
-        low[0][2] = low[1][2] = 1e6  # far below ground: every tree the track passes counts
-        idx = self.blocking(low[0], low[1], clearance_m)
+        a, b = np.array(p0_ned, dtype=float), np.array(p1_ned, dtype=float)
+        a[2] = b[2] = 1e6  # far below ground: every tree the track passes counts
+        idx = self.blocking(a, b, clearance_m)
         return float(self.top_up_m[idx].max() + clearance_m) if len(idx) else -np.inf
 
     def inside(self, points_ned: np.ndarray, clearance_m: float = 0.0) -> np.ndarray:
