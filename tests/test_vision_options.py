@@ -89,3 +89,34 @@ def test_bad_vision_options_are_refused(argv, capsys) -> None:
     with pytest.raises(SystemExit):
         _args(*argv)
     assert "error: argument" in capsys.readouterr().err
+
+
+def _weights_with(tmp_path, **fields):  # noqa: ANN001, ANN202
+    import json
+    import shutil
+
+    from agent.vision.cnn_detector import DEFAULT_WEIGHTS
+
+    shutil.copy(DEFAULT_WEIGHTS, tmp_path / "detector.onnx")
+    info = json.loads(DEFAULT_WEIGHTS.with_suffix(".json").read_text())
+    (tmp_path / "detector.json").write_text(json.dumps({**info, **fields}))
+    return tmp_path
+
+
+def test_weights_trained_on_larger_frames_keep_their_threshold_and_name_their_near_input(tmp_path) -> None:
+    # a run folder is accepted for its detector.onnx
+    weights = _weights_with(tmp_path, width=640, height=480, score_threshold=0.42, near_input=[320, 240])
+    main, near = detector_pair(weights, (640, 480))
+    assert (main.info.width, main.info.height, main.score_threshold) == (640, 480, 0.42)  # its own size: its own
+    assert (near.info.width, near.info.height, near.score_threshold) == (320, 240, 0.42)
+    main, near = detector_pair(weights, (320, 240))
+    assert near is None and main.score_threshold == 0.42  # at the near input itself: one detector
+    big, near = detector_pair(weights, (960, 720))
+    assert big.score_threshold == LARGE_INPUT_SCORE_THRESHOLD == near.score_threshold
+
+
+@pytest.mark.parametrize("near", [[320], [320.0, 240.0], [330, 240], "320x240"])
+def test_a_malformed_near_input_is_refused_with_the_file_named(tmp_path, near) -> None:  # noqa: ANN001
+    weights = _weights_with(tmp_path, near_input=near)
+    with pytest.raises(ValueError, match="detector.json|multiple of 16"):
+        detector_pair(weights, (640, 480))

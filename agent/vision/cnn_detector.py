@@ -33,6 +33,9 @@ class ModelInfo:
     score_threshold: float = 0.3
     max_detections: int = 1  # one intruder: the best box only (fewer false alarms, measured)
     net: dict | None = None  # NetConfig fields, for the torch backend
+    # The input for near intruders (``detector_pair``): weights trained on 640x480 frames miss a box
+    # wider than their ~250 px receptive field and find it at 320x240. None: the model's own size.
+    near_input: tuple[int, int] | None = None
 
     @classmethod
     def load(cls, onnx_path: Path) -> ModelInfo:
@@ -41,8 +44,15 @@ class ModelInfo:
             log.warning("no %s next to the model; assuming 320x240 stride 4", side.name)
             return cls()
         data = json.loads(side.read_text())
-        return cls(**{k: data[k] for k in ("width", "height", "stride", "score_threshold", "max_detections", "net")
+        info = cls(**{k: data[k] for k in ("width", "height", "stride", "score_threshold", "max_detections", "net")
                       if k in data})
+        if data.get("near_input") is not None:
+            near = data["near_input"]
+            if not (isinstance(near, list) and len(near) == 2 and all(isinstance(v, int) for v in near)):
+                raise ValueError(f"{side}: near_input must be [width, height], got {near!r}")
+            check_input_size(*near)
+            info = dataclasses.replace(info, near_input=(near[0], near[1]))
+        return info
 
 
 INPUT_MULTIPLE = 16  # the deepest stride: other sizes misalign the top-down path's feature maps
@@ -92,6 +102,8 @@ class CnnDetector:
         input_size: tuple[int, int] | None = None,
     ):
         path = Path(weights) if weights is not None else DEFAULT_WEIGHTS
+        if path.is_dir():  # a run folder of `chase detector train`, or agent/weights
+            path = path / "detector.onnx"
         if path.suffix == ".pt":
             path = path.with_suffix(".onnx")
         if not path.exists():
@@ -186,13 +198,16 @@ LARGE_INPUT_SCORE_THRESHOLD = 0.5
 
 def detector_pair(weights: str | Path | None = None, input_size: tuple[int, int] | None = None,
                   score_threshold: float | None = None) -> tuple[CnnDetector, CnnDetector | None]:
-    """The detector at ``input_size`` and, when that is larger than the size it was trained at, the
-    same weights at their own size for near intruders (``VisionSource.near_detector``), else None.
-    ``score_threshold`` None: the model's own at its size, ``LARGE_INPUT_SCORE_THRESHOLD`` above it."""
+    """The detector at ``input_size`` (None: the model's own) and, when that is larger than the
+    model's near input (``ModelInfo.near_input``, else the size it was trained at), the same weights
+    at the near input for near intruders (``VisionSource.near_detector``), else None.
+    ``score_threshold`` None: the model's own, or ``LARGE_INPUT_SCORE_THRESHOLD`` when run above the
+    size it was trained at; both detectors use the same one."""
     main = CnnDetector(weights, input_size=input_size, score_threshold=score_threshold)
     own = ModelInfo.load(main.path)
-    if main.info.width * main.info.height <= own.width * own.height:
+    near_size = own.near_input or (own.width, own.height)
+    if main.info.width * main.info.height > own.width * own.height and score_threshold is None:
+        main.score_threshold = LARGE_INPUT_SCORE_THRESHOLD
+    if main.info.width * main.info.height <= near_size[0] * near_size[1]:
         return main, None
-    threshold = LARGE_INPUT_SCORE_THRESHOLD if score_threshold is None else score_threshold
-    main.score_threshold = threshold
-    return main, CnnDetector(weights, score_threshold=threshold)
+    return main, CnnDetector(main.path, input_size=near_size, score_threshold=main.score_threshold)

@@ -52,6 +52,11 @@ class TrainConfig:
     small_box_px: float = 8.0  # far intruders are rare in the renders: images with a box this small...
     small_repeat: int = 2  # ...appear this many times per epoch
     net: NetConfig = field(default_factory=NetConfig)
+    # Written to detector.json: the score threshold the agent uses (None: the one tuned on val for the
+    # best F1; the vision chase wants fewer false alarms than that), and the input for near intruders
+    # (``ModelInfo.near_input``; None: the training size)
+    threshold: float | None = None
+    near_input: tuple[int, int] | None = None
     augment: AugmentConfig = field(default_factory=AugmentConfig)
 
 
@@ -266,10 +271,13 @@ def train(cfg: TrainConfig) -> dict:
                "config": _jsonable(asdict(cfg))}
     (cfg.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     extra = {"max_detections": cfg.max_detections, "trained_on": ",".join(map(str, roots)), "train_images": len(train_s), "seed": cfg.seed, "epochs": cfg.epochs,
-             "best_epoch": best_epoch, "train_wall_s": round(wall, 1)}
-    save_detector(model, cfg.out, width=w, height=h, score_threshold=thr, extra=extra)
+             "best_epoch": best_epoch, "train_wall_s": round(wall, 1), "val_tuned_threshold": thr}
+    if cfg.near_input is not None:
+        extra["near_input"] = [int(v) for v in cfg.near_input]
+    written = thr if cfg.threshold is None else float(cfg.threshold)
+    save_detector(model, cfg.out, width=w, height=h, score_threshold=written, extra=extra)
     if cfg.export:
-        save_detector(model, cfg.export, width=w, height=h, score_threshold=thr, extra=extra)
+        save_detector(model, cfg.export, width=w, height=h, score_threshold=written, extra=extra)
     log.info("done in %.0fs: best epoch %d, threshold %.2f, val %s", wall, best_epoch, thr, tuned)
     return summary
 
