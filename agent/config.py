@@ -41,7 +41,7 @@ def add_env_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--sysid", type=int, default=1, help="the chaser's MAVLink system id")
     g.add_argument("--source", choices=("tracker", "vision"), default="tracker",
                    help="observation source: the camera's onboard tracker, or frames + detector")
-    g.add_argument("--detector", default=None, help="vision: detector weights (default: the shipped one)")
+    g.add_argument("--detector", default=None, help="vision: detector weights, a detector.onnx or a folder holding one (default: the shipped one)")
     add_vision_arguments(g)
     add_camera_size_argument(g)
     g.add_argument("--roi-zoom", type=float, default=0.0, metavar="FACTOR",

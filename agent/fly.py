@@ -50,7 +50,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--intruder-sysid", type=int, default=None,
                         help="a cooperative intruder's sysid, for logging the true distance only")
     parser.add_argument("--source", choices=("tracker", "vision"), default="tracker")
-    parser.add_argument("--detector", default=None, help="vision: detector weights")
+    parser.add_argument("--detector", default=None, help="vision: detector weights, a detector.onnx or a folder holding one (default: the shipped one)")
     add_vision_arguments(parser)
     parser.add_argument("--roi-zoom", type=float, default=0.0, metavar="FACTOR",
                         help="vision: zoom of a second detector pass around a small tracked box, e.g. 2 "

@@ -409,7 +409,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--action-scale", choices=("default", "paper"), default="default")
     parser.add_argument("--min-altitude", type=float, default=0.0, metavar="M",
                         help="never command the chaser below M metres above home (default 0: off)")
-    parser.add_argument("--detector", default=None, help="--camera frames: detector weights (default: shipped)")
+    parser.add_argument("--detector", default=None, help="--camera frames: detector weights, a detector.onnx or a folder holding one (default: shipped)")
     add_camera_size_argument(parser)
     parser.add_argument("-I", "--instance", type=int, default=0, help="SITL instance N (ports 5760+10N, 14550+10N)")
     parser.add_argument("--connect", metavar="URL", default=None,

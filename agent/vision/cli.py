@@ -38,7 +38,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     e = sub.add_parser("eval", help="precision / recall / mean IoU by distance band, and frames/s")
     e.add_argument("--data", type=Path, required=True)
     e.add_argument("--split", default="all", help="train, val, test or all (default: all; use a held-out set)")
-    e.add_argument("--weights", type=Path, default=None, help="detector.onnx (default: the shipped one)")
+    e.add_argument("--weights", type=Path, default=None, help="detector.onnx, or a folder holding one (default: the shipped one)")
     e.add_argument("--yolo", type=Path, default=None, help="score a YOLOv5/v8 ONNX export instead")
     e.add_argument("--backend", choices=("auto", "onnxruntime", "opencv", "torch"), default="auto",
                    help="inference backend (default auto: onnxruntime when installed, else opencv)")
@@ -57,7 +57,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     m.add_argument("--data", type=Path, required=True, action="append", help="dataset folder; repeatable")
     m.add_argument("--split", default="train", help="which split of --data to mine (default: train)")
     m.add_argument("--out", type=Path, required=True, help="the mined dataset (images/train, labels/train)")
-    m.add_argument("--weights", type=Path, default=None, help="detector.onnx (default: the shipped one)")
+    m.add_argument("--weights", type=Path, default=None, help="detector.onnx, or a folder holding one (default: the shipped one)")
     m.add_argument("--kind", choices=("miss", "false", "both"), default="both",
                    help="missed intruders, false alarms, or both (default)")
     m.add_argument("--repeat", type=int, default=3, help="copies of each mined frame (its weight in training)")
