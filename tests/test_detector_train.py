@@ -192,3 +192,24 @@ def test_detector_eval_writes_the_json_keys_and_takes_an_input_size(data, tmp_pa
         assert report["input_size"] == size
     with pytest.raises(SystemExit, match="multiple of 16"):
         main(["detector", "eval", "--data", str(data), "--input", "650x480"])
+
+
+@pytest.mark.slow
+def test_train_writes_the_asked_threshold_and_near_input_the_agent_then_uses(data, tmp_path) -> None:
+    import argparse
+
+    from agent.vision import cli
+    from agent.vision.cnn_detector import detector_pair
+
+    parser = argparse.ArgumentParser()
+    cli.add_arguments(parser)
+    argv = ["train", "--data", str(data), "--out", str(tmp_path / "run"), "--epochs", "1", "--batch", "8",
+            "--crop", "96x64", "--threshold", "0.45", "--near-input", "160x128"]
+    assert cli.run(parser.parse_args(argv)) == 0
+    info = json.loads((tmp_path / "run" / "detector.json").read_text())
+    assert info["score_threshold"] == 0.45 and info["near_input"] == [160, 128] and 0 < info["val_tuned_threshold"] < 1
+    main, near = detector_pair(tmp_path / "run")  # the run folder, at its own 320x240
+    assert (main.info.width, main.score_threshold) == (320, 0.45)
+    assert (near.info.width, near.info.height, near.score_threshold) == (160, 128, 0.45)
+    with pytest.raises(SystemExit, match="near-input"):
+        cli.run(parser.parse_args(argv[:-1] + ["161x128"]))
