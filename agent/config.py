@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import logging
+import math
 import tempfile
 from pathlib import Path
 from typing import TYPE_CHECKING, Iterator
@@ -67,6 +68,28 @@ def add_pid_gain_argument(group: argparse.ArgumentParser | argparse._ArgumentGro
                        metavar="KEY=VALUE",
                        help="override a PID setting (agent.pid.PidGains) for --policy pid and for chase train's "
                             "demonstrations, e.g. --pid-gain search_edge=0.6 (repeatable)")
+
+
+def add_approach_brake_argument(parser: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
+    """``--approach-brake GAIN``: back off when the box grows fast (``agent.approach_brake``)."""
+    parser.add_argument("--approach-brake", type=approach_brake_gain_arg, default=0.0, metavar="GAIN",
+                        help="cap the policy's forward command at -GAIN x (box growth rate - 0.3/s) while the "
+                             "intruder closes in (agent.approach_brake; default 0: off)")
+
+
+def approach_brake_gain_arg(text: str) -> float:
+    value = float(text)
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"approach brake gain must be finite and >= 0, got {text}")
+    return value
+
+
+def approach_brake_from_args(args: argparse.Namespace) -> "ApproachBrakeConfig | None":
+    """The brake at the control period, or None when ``--approach-brake`` is 0 (or absent)."""
+    from agent.approach_brake import ApproachBrakeConfig
+
+    gain = float(getattr(args, "approach_brake", 0.0) or 0.0)
+    return ApproachBrakeConfig(gain=gain, dt=getattr(args, "control_period", 0.1)) if gain > 0 else None
 
 
 def pid_gains_from_args(args: argparse.Namespace) -> "PidGains":

@@ -46,7 +46,8 @@ import numpy as np
 
 from agent import mavlink_numbers as wc
 from agent.action import ActionScale
-from agent.config import add_env_arguments, detector_problem, env_config_from_args, open_env, pid_gains_from_args
+from agent.config import (add_approach_brake_argument, add_env_arguments, approach_brake_from_args, detector_problem,
+                          env_config_from_args, open_env, pid_gains_from_args)
 from agent.env import EnvConfig
 from agent.logging_utils import (ENDURANCE_STEPS_CSV, EVAL_COLUMNS, EVAL_CSV, EVAL_STEPS_CSV, STEP_COLUMNS,
                                  CsvLogger)
@@ -231,6 +232,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "'9,26,78' or '1-10'), to look again at the ones that were lost")
     parser.add_argument("--no-progress", action="store_true")
     add_env_arguments(parser)
+    add_approach_brake_argument(parser)
 
 
 def _episode_list(text: str) -> list[int]:
@@ -257,7 +259,8 @@ def load_policy_and_settings(spec: str, args: argparse.Namespace) -> tuple[Any, 
     """The policy, and the action scale it was trained with (from checkpoint metadata), if known."""
     from agent.policy import load_policy
 
-    policy = load_policy(spec, pid_gains=pid_gains_from_args(args), torch_threads=1)
+    policy = load_policy(spec, pid_gains=pid_gains_from_args(args), torch_threads=1,
+                         approach_brake=approach_brake_from_args(args))
     meta = getattr(policy, "metadata", None) or {}
     scale = ActionScale(**meta["action_scale"]) if "action_scale" in meta else None
     return policy, scale

@@ -66,9 +66,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--action-scale", choices=("default", "paper", "policy"), default="policy",
                         help="action limits; 'policy' = what the policy was trained with (default if unknown)")
     parser.add_argument("--control-period", type=float, default=0.1, help="seconds between setpoints")
-    from agent.config import add_pid_gain_argument
+    from agent.config import add_approach_brake_argument, add_pid_gain_argument
 
     add_pid_gain_argument(parser)
+    add_approach_brake_argument(parser)
     parser.add_argument("--duration", type=float, default=None, help="seconds to chase (default: until Ctrl-C)")
     parser.add_argument("--min-altitude", type=min_altitude_arg, default=3.0, metavar="M",
                         help="never command a descent below M metres above home; below it, climb (default 3; "
@@ -133,11 +134,12 @@ def _scale(args: argparse.Namespace, policy: Any) -> ActionScale:
 
 
 def run(args: argparse.Namespace) -> int:
-    from agent.config import pid_gains_from_args
+    from agent.config import approach_brake_from_args, pid_gains_from_args
     from agent.policy import PolicyNotFound, load_policy
 
     try:
-        policy = load_policy(args.policy, pid_gains=pid_gains_from_args(args), torch_threads=1)
+        policy = load_policy(args.policy, pid_gains=pid_gains_from_args(args), torch_threads=1,
+                             approach_brake=approach_brake_from_args(args))
     except (PolicyNotFound, ValueError) as exc:
         log.error("refusing to fly: %s", exc)
         return EXIT_REFUSED

@@ -57,7 +57,19 @@ class PolicyNotFound(FileNotFoundError):
     pass
 
 
-def load_policy(spec: str, *, pid_gains: PidGains | None = None, torch_threads: int | None = None) -> Policy:
+def load_policy(spec: str, *, pid_gains: PidGains | None = None, torch_threads: int | None = None,
+                approach_brake: Any = None) -> Policy:
+    """The policy ``spec`` names; with ``approach_brake`` (an ``ApproachBrakeConfig``) wrapped in
+    ``agent.approach_brake.ApproachBrake``."""
+    policy = _load_policy(spec, pid_gains=pid_gains, torch_threads=torch_threads)
+    if approach_brake is None:
+        return policy
+    from agent.approach_brake import ApproachBrake
+
+    return ApproachBrake(policy, approach_brake)
+
+
+def _load_policy(spec: str, *, pid_gains: PidGains | None, torch_threads: int | None) -> Policy:
     if spec == "pid":
         return PidPolicy(pid_gains)
     if spec == "shipped":
