@@ -195,7 +195,7 @@ def test_detector_eval_writes_the_json_keys_and_takes_an_input_size(data, tmp_pa
 
 
 @pytest.mark.slow
-def test_train_writes_the_asked_threshold_and_near_input_the_agent_then_uses(data, tmp_path) -> None:
+def test_train_writes_the_asked_threshold_and_near_input_the_agent_then_uses(data, tmp_path, capsys) -> None:
     import argparse
 
     from agent.vision import cli
@@ -211,5 +211,6 @@ def test_train_writes_the_asked_threshold_and_near_input_the_agent_then_uses(dat
     main, near = detector_pair(tmp_path / "run")  # the run folder, at its own 320x240
     assert (main.info.width, main.score_threshold) == (320, 0.45)
     assert (near.info.width, near.info.height, near.score_threshold) == (160, 128, 0.45)
-    with pytest.raises(SystemExit, match="near-input"):
-        cli.run(parser.parse_args(argv[:-1] + ["161x128"]))
+    with pytest.raises(SystemExit):  # refused by the parser, before any training
+        parser.parse_args(argv[:-1] + ["161x128"])
+    assert "--near-input" in capsys.readouterr().err

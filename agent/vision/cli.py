@@ -7,6 +7,8 @@ import json
 import logging
 from pathlib import Path
 
+from agent.vision_args import detector_input_arg, score_threshold_arg
+
 log = logging.getLogger(__name__)
 
 
@@ -29,9 +31,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     t.add_argument("--net", default="", help="network widths, e.g. 'c4=32,head=32' (NetConfig fields; default: the "
                    "shipped widths); with --init from a narrower net its weights seed the wider one")
     t.add_argument("--full-frame-p", type=float, default=0.08, help="share of images trained on the full frame")
-    t.add_argument("--threshold", type=float, default=None, metavar="T",
+    t.add_argument("--threshold", type=score_threshold_arg, default=None, metavar="T",
                    help="score threshold written to detector.json (default: the one tuned on val for the best F1)")
-    t.add_argument("--near-input", default=None, metavar="WxH",
+    t.add_argument("--near-input", type=detector_input_arg, default=None, metavar="WxH",
                    help="input the agent runs the weights at for near intruders, written to detector.json "
                         "(default: the training size; e.g. 320x240 for weights trained on 640x480 frames)")
 
@@ -106,24 +108,13 @@ def _train(args: argparse.Namespace) -> int:
     crop = None if args.crop.lower() == "none" else tuple(int(v) for v in args.crop.lower().split("x"))
     if crop is not None and (len(crop) != 2 or crop[0] % 16 or crop[1] % 16):
         raise SystemExit(f"--crop must be WxH with multiples of 16, got {args.crop}")
-    if args.threshold is not None and not 0.0 < args.threshold < 1.0:
-        raise SystemExit(f"--threshold must be in (0, 1), got {args.threshold}")
     cfg = TrainConfig(data=tuple(args.data), out=args.out, export=args.export, epochs=args.epochs, batch=args.batch,
                       lr=args.lr, seed=args.seed, threads=args.threads, max_train_images=args.max_train_images,
                       crop=crop, full_frame_p=args.full_frame_p, init=args.init, net=_net_config(args.net),
-                      threshold=args.threshold, near_input=_input_size(args.near_input))
+                      threshold=args.threshold, near_input=args.near_input)
     summary = train(cfg)
     print(json.dumps({k: summary[k] for k in ("best_epoch", "train_wall_s", "tuned_threshold")}, indent=2))
     return 0
-
-
-def _input_size(text: str | None) -> tuple[int, int] | None:
-    from agent.vision.cnn_detector import parse_input_size
-
-    try:
-        return parse_input_size(text)
-    except ValueError as exc:
-        raise SystemExit(f"chase detector train: --near-input: {exc}") from None
 
 
 def _net_config(spec: str):  # noqa: ANN202 - NetConfig, imported lazily with torch
