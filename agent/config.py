@@ -51,6 +51,10 @@ def add_env_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--no-ego-motion", action="store_true",
                    help="vision: do not turn the box filter's track by the camera's own rotation "
                         "(see agent/vision/ego_motion.py)")
+    g.add_argument("--camera-pitch", type=camera_pitch_arg, default=0.0, metavar="DEG",
+                   help="the camera's tilt up from the chaser's nose, deg (default 0: the paper's forward camera). "
+                        "A SITL started for you mounts its camera so; with --connect give the camera's own: "
+                        "the ground truth's field of view and the box filter's ego-motion use it")
     g.add_argument("--control-period", type=float, default=0.1, help="seconds of simulated time per step")
     g.add_argument("--action-scale", choices=("default", "paper"), default="default",
                    help="action limits: default (8/3/3 m/s, 90 deg/s) or paper (1 m/s, 1 rad/s)")
@@ -75,6 +79,17 @@ def add_approach_brake_argument(parser: argparse.ArgumentParser | argparse._Argu
     parser.add_argument("--approach-brake", type=approach_brake_gain_arg, default=0.0, metavar="GAIN",
                         help="cap the policy's forward command at -GAIN x (box growth rate - 0.3/s) while the "
                              "intruder closes in (agent.approach_brake; default 0: off)")
+
+
+def camera_pitch_arg(text: str) -> float:
+    """argparse type of ``--camera-pitch``: degrees, finite, within +-90."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected degrees, got {text!r}") from None
+    if not (math.isfinite(value) and abs(value) <= 90.0):
+        raise argparse.ArgumentTypeError(f"camera pitch must be finite and within +-90 deg, got {text}")
+    return value
 
 
 def approach_brake_gain_arg(text: str) -> float:
@@ -114,6 +129,7 @@ def env_config_from_args(args: argparse.Namespace, url: str) -> EnvConfig:
         jpg_quality=args.jpeg_quality,
         roi_zoom=args.roi_zoom,
         ego_motion=not args.no_ego_motion,
+        camera_mount_pitch_deg=getattr(args, "camera_pitch", 0.0),
         control_period_s=args.control_period,
         action_scale=ActionScale.preset(args.action_scale),
         altitude_floor=AltitudeFloor(min_m=args.min_altitude),
@@ -169,8 +185,8 @@ def open_env(args: argparse.Namespace, run_dir: Path | None = None, config: EnvC
             log.warning("no --mission, and %s is not there: the SITL's intruder will hover where it starts "
                         "(pass --mission FILE for the paper's episodes)", PAPER_MISSION)
         sitl = SitlProcess(SitlOptions(instance=args.instance, camera=camera, camera_size=started_camera_size(args),
-                                       mission=args.mission, extra=list(args.sitl_arg), log_path=log_path,
-                                       state_dir=state_dir,
+                                       camera_pitch_deg=getattr(args, "camera_pitch", 0.0), mission=args.mission,
+                                       extra=list(args.sitl_arg), log_path=log_path, state_dir=state_dir,
                                        tlog=args.tlog, lockstep=getattr(args, "lockstep", True)))  # replay --realtime: free
         url = sitl.url
     cfg = config or env_config_from_args(args, url)

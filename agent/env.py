@@ -72,7 +72,9 @@ class EnvConfig:
     # The camera's geometry, for ``info["truly_in_view"]`` (ground truth, never the observation) and
     # the vision path's ego-motion warp (the SITL camera's defaults; match ``chase sitl --camera-hfov``).
     camera_hfov_deg: float = 90.0
-    camera_mount_pitch_deg: float = 0.0  # ego-motion only
+    # the camera's tilt up from the body's x axis (the SITL's --camera-pitch): the ego-motion warp
+    # and the ground truth's frustum (truly in view, the true image position) use it
+    camera_mount_pitch_deg: float = 0.0
     camera_aspect: float = 4.0 / 3.0
     true_view_range_m: float = 40.0
 
@@ -272,14 +274,14 @@ class ChaseEnv(gym.Env):
     def truly_in_view(self, rel: np.ndarray | None) -> bool | None:
         """Ground truth: is any part of the intruder, at ``rel`` (``relative_position()``), inside the
         camera's field of view (geometry from both vehicles' telemetry, no occlusion;
-        ``camera_hfov_deg`` must match the camera's)? In vision mode the box can be a false alarm or a
-        miss, so the evaluation scores this too."""
+        ``camera_hfov_deg`` and ``camera_mount_pitch_deg`` must match the camera's)? In vision mode
+        the box can be a false alarm or a miss, so the evaluation scores this too."""
         t = self.vehicle.telemetry
         if rel is None or t is None or t.attitude is None:
             return None
         cfg = self.config
         return in_camera_view(rel, t.attitude, hfov_rad=math.radians(cfg.camera_hfov_deg), aspect=cfg.camera_aspect,
-                              max_range_m=cfg.true_view_range_m)
+                              max_range_m=cfg.true_view_range_m, mount_pitch_rad=math.radians(cfg.camera_mount_pitch_deg))
 
     def true_image_position(self, rel: np.ndarray | None) -> tuple[float, float] | None:
         """Ground truth: the intruder's centre in the image, normalised (``kinematics.image_position``)."""
@@ -287,7 +289,8 @@ class ChaseEnv(gym.Env):
         if rel is None or t is None or t.attitude is None:
             return None
         cfg = self.config
-        return image_position(rel, t.attitude, hfov_rad=math.radians(cfg.camera_hfov_deg), aspect=cfg.camera_aspect)
+        return image_position(rel, t.attitude, hfov_rad=math.radians(cfg.camera_hfov_deg), aspect=cfg.camera_aspect,
+                              mount_pitch_rad=math.radians(cfg.camera_mount_pitch_deg))
 
     def _info(self, box: Any, rel: np.ndarray | None, outcome: Any) -> dict[str, Any]:
         v = self.vehicle

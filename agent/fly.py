@@ -59,15 +59,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="vision: do not turn the box filter's track by the camera's own rotation")
     parser.add_argument("--camera-hfov", type=float, default=90.0,
                         help="vision: the camera's horizontal field of view in degrees (ego-motion warp)")
-    parser.add_argument("--camera-mount-pitch", type=float, default=0.0,
-                        help="vision: degrees the camera is tilted up from the body's x axis (ego-motion warp)")
+    from agent.config import add_approach_brake_argument, add_pid_gain_argument, camera_pitch_arg
+
+    parser.add_argument("--camera-pitch", "--camera-mount-pitch", dest="camera_mount_pitch", type=camera_pitch_arg,
+                        default=0.0, metavar="DEG",
+                        help="vision: degrees the camera is tilted up from the body's x axis (ego-motion warp; "
+                             "the same as chase eval's --camera-pitch)")
     parser.add_argument("--camera-sysid", type=int, default=None, help="camera's system id (default: the chaser's)")
     parser.add_argument("--camera-compid", type=int, default=wc.CAMERA_COMPID)
     parser.add_argument("--action-scale", choices=("default", "paper", "policy"), default="policy",
                         help="action limits; 'policy' = what the policy was trained with (default if unknown)")
     parser.add_argument("--control-period", type=float, default=0.1, help="seconds between setpoints")
-    from agent.config import add_approach_brake_argument, add_pid_gain_argument
-
     add_pid_gain_argument(parser)
     add_approach_brake_argument(parser)
     parser.add_argument("--duration", type=float, default=None, help="seconds to chase (default: until Ctrl-C)")

@@ -47,14 +47,26 @@ def ned_to_body_frd(vec_ned: np.ndarray | tuple[float, float, float], roll: floa
     return body_to_ned_matrix.T @ np.asarray(vec_ned, dtype=np.float64).reshape(3)
 
 
+def camera_frd(rel_ned: np.ndarray | tuple[float, float, float], attitude: np.ndarray | tuple[float, float, float],
+               mount_pitch_rad: float = 0.0) -> tuple[float, float, float]:
+    """NED vector -> the axes of a forward camera fixed to the body and tilted up by
+    ``mount_pitch_rad`` about the body's right axis (the SITL camera's ``--camera-pitch``):
+    (along the optical axis, right, down in the image)."""
+    forward, right, down = ned_to_body_frd(rel_ned, *attitude)
+    if mount_pitch_rad == 0.0:
+        return float(forward), float(right), float(down)
+    c, s = math.cos(mount_pitch_rad), math.sin(mount_pitch_rad)
+    return float(c * forward - s * down), float(right), float(s * forward + c * down)
+
+
 def in_camera_view(rel_ned: np.ndarray, attitude: np.ndarray | tuple[float, float, float], *,
                    hfov_rad: float = math.radians(90.0), aspect: float = 4.0 / 3.0,
-                   max_range_m: float = 40.0, radius_m: float = 0.3) -> bool:
+                   max_range_m: float = 40.0, radius_m: float = 0.3, mount_pitch_rad: float = 0.0) -> bool:
     """Is any part of a ball of ``radius_m`` around ``rel_ned`` (metres from the chaser; the intruder
-    is ~0.5 m across) inside the field of view of a forward camera fixed to the body (pinhole, no
-    tilt), and nearer than ``max_range_m`` (beyond ~40 m an intruder is under 2 px at 320x240)?
-    Geometry only: no occlusion."""
-    forward, right, down = ned_to_body_frd(rel_ned, *attitude)
+    is ~0.5 m across) inside the field of view of a forward camera fixed to the body (pinhole,
+    tilted up by ``mount_pitch_rad``), and nearer than ``max_range_m`` (beyond ~40 m an intruder is
+    under 2 px at 320x240)? Geometry only: no occlusion."""
+    forward, right, down = camera_frd(rel_ned, attitude, mount_pitch_rad)
     if forward <= -radius_m or float(np.linalg.norm(rel_ned)) > max_range_m:
         return False
     half_h = hfov_rad / 2.0
@@ -67,11 +79,12 @@ def in_camera_view(rel_ned: np.ndarray, attitude: np.ndarray | tuple[float, floa
 
 def image_position(rel_ned: np.ndarray, attitude: np.ndarray | tuple[float, float, float], *,
                    hfov_rad: float = math.radians(90.0), aspect: float = 4.0 / 3.0,
-                   min_forward_m: float = 0.1) -> tuple[float, float] | None:
+                   min_forward_m: float = 0.1, mount_pitch_rad: float = 0.0) -> tuple[float, float] | None:
     """Where the intruder's centre at ``rel_ned`` falls in the image of the body-fixed forward
-    camera (pinhole): (u, v) normalised like the boxes, 0..1 inside the frame and beyond it outside;
-    None behind the camera. Ground truth for the logs (is the policy's box on the intruder?)."""
-    forward, right, down = ned_to_body_frd(rel_ned, *attitude)
+    camera (pinhole, tilted up by ``mount_pitch_rad``): (u, v) normalised like the boxes, 0..1
+    inside the frame and beyond it outside; None behind the camera. Ground truth for the logs (is
+    the policy's box on the intruder?)."""
+    forward, right, down = camera_frd(rel_ned, attitude, mount_pitch_rad)
     if forward < min_forward_m:
         return None
     tan_h = math.tan(hfov_rad / 2.0)

@@ -36,6 +36,7 @@ class SitlOptions:
     camera: str = "tracker"  # off | frames | tracker
     camera_size: tuple[int, int] | None = None  # frames: --camera-width/--camera-height (None: the SITL's 320x240)
     camera_fps: float | None = None  # frames: --camera-fps (None: the SITL's 15)
+    camera_pitch_deg: float = 0.0  # --camera-pitch: the camera tilted up from the nose (frames and tracker)
     mission: str | None = None
     extra: list[str] = field(default_factory=list)
     log_path: Path | None = None
@@ -62,6 +63,8 @@ class SitlProcess:
             cmd += ["--camera-width", str(o.camera_size[0]), "--camera-height", str(o.camera_size[1])]
         if o.camera_fps is not None:
             cmd += ["--camera-fps", f"{o.camera_fps:g}"]
+        if o.camera_pitch_deg:
+            cmd += ["--camera-pitch", f"{o.camera_pitch_deg:g}"]
         if o.lockstep:
             cmd.append("--lockstep")
         if o.mission:

@@ -165,3 +165,33 @@ def test_altitude_floor_stops_a_full_descent_above_it(lockstep_env) -> None:
         assert low_free < start - 3.5 and low_free > 0.3
     finally:
         env.config = replace(env.config, altitude_floor=saved)
+
+
+def test_a_tilted_camera_reaches_the_sitl_and_the_ground_truth(tmp_path) -> None:
+    """``--camera-pitch``: the SITL started for the run mounts its camera so (the onboard tracker's
+    box), and the ground truth's projection (``info["true_centre"]``) uses the same tilt."""
+    import argparse
+
+    from sitl_helpers import free_instance
+
+    from agent.config import add_env_arguments, open_env
+
+    sitl_available()
+    parser = argparse.ArgumentParser()
+    add_env_arguments(parser)
+    args = parser.parse_args(["-I", str(free_instance()), "--camera-pitch", "20", "--max-steps", "60"])
+    offsets = []
+    with open_env(args, tmp_path) as env:
+        assert env.config.camera_mount_pitch_deg == 20.0
+        env.reset(options={"sim_seed": 4})
+        for i in range(40):
+            _, _, term, trunc, info = env.step(np.array([0.0, 0.0, 0.3 if i < 20 else -0.3, 0.0], np.float32))
+            if info["box"] is not None and info["true_centre"] is not None:
+                (x0, y0, x1, y1), (u, v) = info["box"], info["true_centre"]
+                offsets.append((abs((x0 + x1) / 2 - u), abs((y0 + y1) / 2 - v)))
+            if term or trunc:
+                break
+    assert len(offsets) >= 20
+    # the box is the intruder's drawn outline, the truth its origin: a few pixels apart at most; a
+    # 20 deg tilt left out of the truth would put them ~0.2 of the image height apart
+    assert max(dy for _, dy in offsets) < 0.05 and max(dx for dx, _ in offsets) < 0.05

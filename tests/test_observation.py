@@ -174,3 +174,35 @@ def test_altitude_floor_fades_descent_and_climbs_back_below_it():
     for bad in ("-1", "nan", "inf", "three"):
         with pytest.raises(Exception, match="metres|finite"):
             min_altitude_arg(bad)
+
+
+@pytest.mark.parametrize("mount_pitch_deg", [0.0, 15.0, -20.0])
+def test_truth_with_a_tilted_camera_is_where_the_renderer_draws_it(mount_pitch_deg: float):
+    """The ground truth's projection (``--camera-pitch``) against the SITL camera's own."""
+    from flightsim.render.camera import CameraConfig, camera_pose, project_world
+    from flightsim.state import Pose
+
+    camera = CameraConfig(width=640, height=480, mount_offset_m=(0.0, 0.0, 0.0), mount_pitch_deg=mount_pitch_deg)
+    tilt = math.radians(mount_pitch_deg)
+    rng = np.random.default_rng(5)
+    for _ in range(40):
+        attitude = tuple(rng.uniform([-0.4, -0.4, -math.pi], [0.4, 0.4, math.pi]))
+        rel = rng.uniform([-30.0, -30.0, -10.0], [30.0, 30.0, 10.0])
+        pixels, in_front = project_world(camera, camera_pose(camera, Pose(np.zeros(3), np.array(attitude))), rel[None, :])
+        uv = image_position(rel, attitude, mount_pitch_rad=tilt)
+        if not in_front[0]:
+            assert uv is None or not (0 <= uv[0] <= 1 and 0 <= uv[1] <= 1)
+            continue
+        assert uv == pytest.approx((pixels[0, 0] / 640, pixels[0, 1] / 480), abs=1e-9)
+        inside = 0 < uv[0] < 1 and 0 < uv[1] < 1
+        assert in_camera_view(rel, attitude, mount_pitch_rad=tilt, radius_m=0.0, max_range_m=1e3) == inside
+
+
+def test_a_camera_tilted_up_sees_ahead_low_in_the_image():
+    u, v = image_position(np.array([10.0, 0.0, 0.0]), (0.0, 0.0, 0.0), mount_pitch_rad=math.radians(15))
+    assert u == pytest.approx(0.5) and v == pytest.approx(0.5 + 0.5 * math.tan(math.radians(15)) / 0.75)
+    above = np.array([10.0, 0.0, -10.0 * math.tan(math.radians(15))])  # 15 deg up: the tilted centre
+    assert image_position(above, (0.0, 0.0, 0.0), mount_pitch_rad=math.radians(15)) == pytest.approx((0.5, 0.5))
+    low = np.array([10.0, 0.0, 7.4])  # 36.5 deg down: in a level camera's view, not in one tilted 15 deg up
+    assert in_camera_view(low, (0.0, 0.0, 0.0), radius_m=0.0)
+    assert not in_camera_view(low, (0.0, 0.0, 0.0), radius_m=0.0, mount_pitch_rad=math.radians(15))

@@ -67,6 +67,15 @@ def test_box_filter_settings_reach_the_vision_source() -> None:
     assert got.long_coast == BoxFilterConfig().long_coast  # the rest as the defaults
 
 
+def test_the_camera_pitch_reaches_the_sitl_and_the_ground_truth() -> None:
+    args = _args("--camera-pitch", "15")
+    assert env_config_from_args(args, "udpin:127.0.0.1:14550").camera_mount_pitch_deg == 15.0
+    cmd = SitlProcess(SitlOptions(camera_pitch_deg=args.camera_pitch)).command()
+    assert cmd[cmd.index("--camera-pitch") + 1] == "15"
+    assert "--camera-pitch" not in SitlProcess(SitlOptions()).command()  # level: the SITL's own default
+    assert env_config_from_args(_args(), "udpin:127.0.0.1:14550").camera_mount_pitch_deg == 0.0
+
+
 def test_the_larger_input_gets_its_own_threshold_and_a_near_detector() -> None:
     main, near = detector_pair(None, (640, 480))
     assert main.score_threshold == near.score_threshold == LARGE_INPUT_SCORE_THRESHOLD
@@ -83,7 +92,7 @@ def test_the_larger_input_gets_its_own_threshold_and_a_near_detector() -> None:
     ("--box-filter", "no_such_setting=1"), ("--box-filter", "takeover_hits"), ("--box-filter", "takeover_hits=x"),
     ("--box-filter", "hold_size_when_coasting=maybe"), ("--box-filter", "gate_chi2=-1"),
     ("--box-filter", "coast_velocity_decay=1.5"), ("--box-filter", "gate_size_ratio=0.5"),
-    ("--box-filter", "max_coast=nan"),
+    ("--box-filter", "max_coast=nan"), ("--camera-pitch", "nan"), ("--camera-pitch", "91"), ("--camera-pitch", "up"),
 ])
 def test_bad_vision_options_are_refused(argv, capsys) -> None:
     with pytest.raises(SystemExit):
