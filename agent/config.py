@@ -81,6 +81,33 @@ def add_approach_brake_argument(parser: argparse.ArgumentParser | argparse._Argu
                              "intruder closes in (agent.approach_brake; default 0: off)")
 
 
+def add_aim_offset_argument(parser: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
+    """``--aim-offset H``: hold a far box above the centre (``agent.aim_offset``)."""
+    parser.add_argument("--aim-offset", type=aim_offset_arg, default=0.0, metavar="H",
+                        help="hold a far intruder's box H image heights above the centre, back to the centre as it "
+                             "nears, so the chaser flies below it and sees it against the sky (agent.aim_offset; "
+                             "e.g. 0.15; default 0: off)")
+
+
+def aim_offset_arg(text: str) -> float:
+    """argparse type of ``--aim-offset``: image heights, within 0..0.5."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected image heights, got {text!r}") from None
+    if not (math.isfinite(value) and 0.0 <= value < 0.5):
+        raise argparse.ArgumentTypeError(f"aim offset must be within 0 and 0.5 image heights, got {text}")
+    return value
+
+
+def aim_offset_from_args(args: argparse.Namespace) -> "AimOffsetConfig | None":
+    """The aim offset, or None when ``--aim-offset`` is 0 (or absent)."""
+    from agent.aim_offset import AimOffsetConfig
+
+    offset = float(getattr(args, "aim_offset", 0.0) or 0.0)
+    return AimOffsetConfig(far_offset=offset) if offset > 0 else None
+
+
 def camera_pitch_arg(text: str) -> float:
     """argparse type of ``--camera-pitch``: degrees, finite, within +-90."""
     try:

@@ -46,8 +46,9 @@ import numpy as np
 
 from agent import mavlink_numbers as wc
 from agent.action import ActionScale
-from agent.config import (add_approach_brake_argument, add_env_arguments, approach_brake_from_args, detector_problem,
-                          env_config_from_args, open_env, pid_gains_from_args)
+from agent.config import (add_aim_offset_argument, add_approach_brake_argument, add_env_arguments, aim_offset_from_args,
+                          approach_brake_from_args, detector_problem, env_config_from_args, open_env,
+                          pid_gains_from_args)
 from agent.env import EnvConfig
 from agent.logging_utils import (ENDURANCE_STEPS_CSV, EVAL_COLUMNS, EVAL_CSV, EVAL_STEPS_CSV, STEP_COLUMNS,
                                  CsvLogger)
@@ -233,6 +234,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true")
     add_env_arguments(parser)
     add_approach_brake_argument(parser)
+    add_aim_offset_argument(parser)
 
 
 def _episode_list(text: str) -> list[int]:
@@ -260,7 +262,7 @@ def load_policy_and_settings(spec: str, args: argparse.Namespace) -> tuple[Any, 
     from agent.policy import load_policy
 
     policy = load_policy(spec, pid_gains=pid_gains_from_args(args), torch_threads=1,
-                         approach_brake=approach_brake_from_args(args))
+                         approach_brake=approach_brake_from_args(args), aim_offset=aim_offset_from_args(args))
     meta = getattr(policy, "metadata", None) or {}
     scale = ActionScale(**meta["action_scale"]) if "action_scale" in meta else None
     return policy, scale

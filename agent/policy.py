@@ -58,15 +58,20 @@ class PolicyNotFound(FileNotFoundError):
 
 
 def load_policy(spec: str, *, pid_gains: PidGains | None = None, torch_threads: int | None = None,
-                approach_brake: Any = None) -> Policy:
-    """The policy ``spec`` names; with ``approach_brake`` (an ``ApproachBrakeConfig``) wrapped in
-    ``agent.approach_brake.ApproachBrake``."""
+                approach_brake: Any = None, aim_offset: Any = None) -> Policy:
+    """The policy ``spec`` names; with ``aim_offset`` (an ``AimOffsetConfig``) wrapped in
+    ``agent.aim_offset.AimOffset``, then with ``approach_brake`` (an ``ApproachBrakeConfig``) in
+    ``agent.approach_brake.ApproachBrake`` (which reads the boxes as they are)."""
     policy = _load_policy(spec, pid_gains=pid_gains, torch_threads=torch_threads)
-    if approach_brake is None:
-        return policy
-    from agent.approach_brake import ApproachBrake
+    if aim_offset is not None:
+        from agent.aim_offset import AimOffset
 
-    return ApproachBrake(policy, approach_brake)
+        policy = AimOffset(policy, aim_offset)
+    if approach_brake is not None:
+        from agent.approach_brake import ApproachBrake
+
+        policy = ApproachBrake(policy, approach_brake)
+    return policy
 
 
 def _load_policy(spec: str, *, pid_gains: PidGains | None, torch_threads: int | None) -> Policy:
