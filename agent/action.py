@@ -20,13 +20,13 @@ Presets:
 
 from __future__ import annotations
 
-import argparse
 import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
 
 from agent.kinematics import body_to_ned
+from agent.settings_arg import bounded_float
 
 ACTION_DIM = 4
 
@@ -140,12 +140,4 @@ class AltitudeFloor:
         return VelocityCommand(command.forward_mps, command.right_mps, down, command.yaw_rate_rads)
 
 
-def min_altitude_arg(text: str) -> float:
-    """argparse type of ``--min-altitude``: metres, finite and >= 0."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected metres, got {text!r}") from None
-    if not (math.isfinite(value) and value >= 0):
-        raise argparse.ArgumentTypeError(f"must be finite and >= 0, got {text}")
-    return value
+min_altitude_arg = bounded_float("minimum altitude", 0.0, unit="metres")  # argparse type of --min-altitude

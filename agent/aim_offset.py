@@ -10,12 +10,13 @@ against the sky 0.97), and those misses were half of the episodes lost.
 ``AimOffset`` wraps a policy (``reset()``, ``act(stack)``) and moves every box of the observation
 stack down by ``offset(perimeter)`` image heights before the policy reads it, so the policy, still
 centring what it sees, holds the real box ``offset`` above the centre: the chaser flies below the
-intruder. The offset is ``far_offset`` for a small box (``far_perimeter`` and less: ~8 m and
-farther at 640x480) and falls linearly to 0 at ``near_perimeter`` (~3 m): near, where the detector
-finds the intruder against any background, the two are kept level, because an intruder held above
-a close chaser passes over it and leaves by the top of the view (a camera tilted up instead,
-``--camera-pitch 15``, had exactly that: fewer misses, more close passes lost). Velocities, yaw and
-steps without a box are passed through; the policy's action is returned unchanged.
+intruder. The offset is ``far_offset`` for a small box (``far_perimeter`` and less: the Iris-like
+intruder ~10 m away and farther, at any image size of the 90 deg camera) and falls linearly to 0 at
+``near_perimeter`` (~3.5 m): near, where the detector finds the intruder against any background,
+the two are kept level, because an intruder held above a close chaser passes over it and leaves by
+the top of the view (a camera tilted up instead, ``--camera-pitch 15``, had exactly that: fewer
+misses, more close passes lost). Velocities, yaw and steps without a box are passed through; the
+policy's action is returned unchanged.
 """
 
 from __future__ import annotations

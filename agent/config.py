@@ -9,7 +9,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import logging
-import math
 import tempfile
 from pathlib import Path
 from typing import TYPE_CHECKING, Iterator
@@ -18,7 +17,7 @@ from agent.action import ActionScale, AltitudeFloor, min_altitude_arg
 from agent.env import ChaseEnv, EnvConfig
 from agent.reward import RewardConfig
 from agent.sitl_process import PAPER_MISSION, SitlOptions, SitlProcess
-from agent.settings_arg import apply_settings, setting_parser
+from agent.settings_arg import apply_settings, bounded_float, setting_parser
 from agent.vision_args import add_camera_size_argument, add_vision_arguments, weak_threshold_or_none
 
 if TYPE_CHECKING:
@@ -89,15 +88,7 @@ def add_aim_offset_argument(parser: argparse.ArgumentParser | argparse._Argument
                              "e.g. 0.15; default 0: off)")
 
 
-def aim_offset_arg(text: str) -> float:
-    """argparse type of ``--aim-offset``: image heights, within 0..0.5."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected image heights, got {text!r}") from None
-    if not (math.isfinite(value) and 0.0 <= value < 0.5):
-        raise argparse.ArgumentTypeError(f"aim offset must be within 0 and 0.5 image heights, got {text}")
-    return value
+aim_offset_arg = bounded_float("aim offset", 0.0, 0.5, high_open=True, unit="image heights")
 
 
 def aim_offset_from_args(args: argparse.Namespace) -> "AimOffsetConfig | None":
@@ -108,22 +99,10 @@ def aim_offset_from_args(args: argparse.Namespace) -> "AimOffsetConfig | None":
     return AimOffsetConfig(far_offset=offset) if offset > 0 else None
 
 
-def camera_pitch_arg(text: str) -> float:
-    """argparse type of ``--camera-pitch``: degrees, finite, within +-90."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected degrees, got {text!r}") from None
-    if not (math.isfinite(value) and abs(value) <= 90.0):
-        raise argparse.ArgumentTypeError(f"camera pitch must be finite and within +-90 deg, got {text}")
-    return value
+camera_pitch_arg = bounded_float("camera pitch", -90.0, 90.0, unit="degrees")
 
 
-def approach_brake_gain_arg(text: str) -> float:
-    value = float(text)
-    if not (math.isfinite(value) and value >= 0):
-        raise argparse.ArgumentTypeError(f"approach brake gain must be finite and >= 0, got {text}")
-    return value
+approach_brake_gain_arg = bounded_float("approach brake gain", 0.0)
 
 
 def approach_brake_from_args(args: argparse.Namespace) -> "ApproachBrakeConfig | None":

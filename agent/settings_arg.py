@@ -1,14 +1,16 @@
-"""``KEY=VALUE`` command-line overrides of a frozen dataclass's fields (``--box-filter``, ``--pid-gain``).
+"""Command-line values checked by the parser, so a bad one is a parser error, not a run that fails later.
 
-The value is converted to the field's type (a bool takes 1/0, true/false, yes/no, on/off), the key
-must be a field (else the error lists them), and the dataclass's own checks run on the value alone,
-so a bad setting is a parser error, not a run that fails later.
+- ``KEY=VALUE`` overrides of a frozen dataclass's fields (``--box-filter``, ``--pid-gain``): the value
+  is converted to the field's type (a bool takes 1/0, true/false, yes/no, on/off), the key must be a
+  field (else the error lists them), and the dataclass's own checks run on the value alone.
+- ``bounded_float``: a number within a range (``--min-altitude``, ``--camera-pitch``, ...).
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 from collections.abc import Callable, Iterable
 from typing import Any
 
@@ -53,3 +55,24 @@ def setting_parser(cls: type, label: str) -> Callable[[str], tuple[str, object]]
 def apply_settings(cls: type, settings: Iterable[tuple[str, object]], **base: Any) -> Any:
     """``cls(**base)`` with the settings applied over it (later ones win)."""
     return cls(**{**base, **dict(settings)})
+
+
+def bounded_float(label: str, low: float, high: float = math.inf, *, low_open: bool = False,
+                  high_open: bool = False, unit: str = "a number") -> Callable[[str], float]:
+    """An argparse ``type=``: a finite float within [low, high] (``low_open`` / ``high_open``: the
+    end excluded); ``label`` and ``unit`` name it in the errors."""
+    lo, hi = "(" if low_open else "[", ")" if high_open or high == math.inf else "]"
+    span = f"{lo}{low:g}, {high:g}{hi}"
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{label}: expected {unit}, got {text!r}") from None
+        inside = (value > low if low_open else value >= low) and (value < high if high_open else value <= high)
+        if not (math.isfinite(value) and inside):
+            raise argparse.ArgumentTypeError(f"{label} must be finite and within {span}, got {text}")
+        return value
+
+    parse.__name__ = label.replace(" ", "_")  # argparse names the type in its errors
+    return parse

@@ -6,7 +6,7 @@ import argparse
 
 from agent.boxsource import WEAK_THRESHOLD
 from agent.frames import DEFAULT_JPEG_QUALITY
-from agent.settings_arg import apply_settings, parse_setting
+from agent.settings_arg import apply_settings, bounded_float, parse_setting
 
 # The camera a vision run asks of a SITL it starts, and the detector's input for it. Against 320x240
 # (the camera's own default and the size the detector was trained at), episodes 1-30 of
@@ -70,18 +70,10 @@ def jpeg_quality_arg(text: str) -> int:
     return value
 
 
-def score_threshold_arg(text: str) -> float:
-    value = float(text)
-    if not 0.0 < value < 1.0:
-        raise argparse.ArgumentTypeError(f"score threshold must be in (0, 1), got {text}")
-    return value
+score_threshold_arg = bounded_float("score threshold", 0.0, 1.0, low_open=True, high_open=True)
 
 
-def weak_threshold_arg(text: str) -> float:
-    value = float(text)
-    if not 0.0 <= value < 1.0:
-        raise argparse.ArgumentTypeError(f"weak threshold must be in [0, 1) (0: off), got {text}")
-    return value
+weak_threshold_arg = bounded_float("weak threshold", 0.0, 1.0, high_open=True)  # 0: off
 
 
 def weak_threshold_or_none(value: float) -> float | None:
