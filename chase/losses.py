@@ -16,7 +16,12 @@ tracked by the truth), or, when it ended early without one, where the policy's b
 (``box lost``: the environment ends an episode after that many steps without a box). Its cause is
 read from the ``--window`` steps before (for ``box lost``, those steps too): ``occlusion`` (any occluded step), ``close pass``
 (nearer than ``--close-m`` when it left), ``clutter`` or ``miss`` (most of the last five in-view
-steps), else ``other``. Writes ``RUN/losses.csv`` (one row per lost episode) and prints a summary.
+steps), else ``other``. Each loss also says where the intruder went (``exit``: the image edge it
+crossed, from its true image position at the first step out of view: ``top``, ``bottom``, ``left``,
+``right``; ``behind`` the camera; ``range`` beyond the ground truth's reach; ``in view`` for a box
+lost) and ``above_m``, how far above the chaser it was at the last step before (negative: below):
+a close pass with the chaser below leaves by the top. Writes ``RUN/losses.csv`` (one row per lost
+episode) and prints a summary.
 The scene must be the one the SITL flew (``--scene-seed``, the SITL's default 0).
 """
 
@@ -36,7 +41,7 @@ from agent.logging_utils import EVAL_STEPS_CSV, CsvLogger
 log = logging.getLogger(__name__)
 
 LOSSES_CSV = "losses.csv"
-LOSS_COLUMNS = ["episode", "lost_at_step", "kind", "cause", "distance_m", "before"]
+LOSS_COLUMNS = ["episode", "lost_at_step", "kind", "cause", "distance_m", "exit", "above_m", "before"]
 STEP_CLASSES = ("on", "occluded", "miss", "clutter", "out")
 # one letter per class for the ``before`` column (the steps leading to a loss, oldest first)
 LETTERS = {"on": "o", "occluded": "H", "miss": "n", "clutter": "c", "out": "_"}
@@ -133,6 +138,19 @@ def loss_cause(before: list[str], distance_m: float | None, s: LossSettings = Lo
     return "other"
 
 
+def exit_edge(row: dict[str, Any]) -> str:
+    """Where the intruder was at a step out of view: the image edge beyond its true image position
+    (the farther outside when past two), ``behind`` the camera, or ``range`` (inside the image's
+    directions, beyond the ground truth's reach)."""
+    truth = _floats(row, "true_cx", "true_cy")
+    if truth is None:
+        return "behind"
+    u, v = truth
+    beyond = {"left": -u, "right": u - 1.0, "top": -v, "bottom": v - 1.0}
+    edge, by = max(beyond.items(), key=lambda kv: kv[1])
+    return edge if by > 0 else "range"
+
+
 def analyse(rows: list[dict[str, Any]], probe: OcclusionProbe | None, s: LossSettings = LossSettings(),
             progress: bool = False) -> tuple[collections.Counter, list[dict[str, Any]]]:
     """(step class counts, one dict per lost episode) for the rows of an eval_steps.csv."""
@@ -151,18 +169,22 @@ def analyse(rows: list[dict[str, Any]], probe: OcclusionProbe | None, s: LossSet
         start = loss_start(classes, s.lost_steps)
         if start is not None:
             kind, before = "out of view", classes[max(0, start - s.window):start]
+            exit_to = exit_edge(steps[start])
         elif len(steps) < full_length and len(steps) >= s.lost_steps:
             # ended early with the intruder still in the field of view: the policy's box was gone
             # for the last lost_steps steps (the environment's own end); read those steps too
             start = len(steps) - s.lost_steps
             kind, before = "box lost", classes[max(0, start - s.window):]
+            exit_to = "in view"
         else:
             continue
         last = steps[start - 1] if start > 0 else steps[0]
         distance = _floats(last, "distance_m")
+        heights = _floats(last, "chaser_d", "intruder_d")
         losses.append({"episode": episode, "lost_at_step": int(float(steps[start]["step"])), "kind": kind,
                        "cause": loss_cause(before, distance[0] if distance else None, s),
-                       "distance_m": None if distance is None else round(distance[0], 2),
+                       "distance_m": None if distance is None else round(distance[0], 2), "exit": exit_to,
+                       "above_m": None if heights is None else round(heights[0] - heights[1], 2),
                        "before": "".join(LETTERS[c] for c in before)})
     return counts, losses
 
@@ -192,8 +214,12 @@ def run(args: argparse.Namespace) -> int:
     print(f"{total} steps: " + ", ".join(f"{c} {counts[c] / total:.1%}" for c in STEP_CLASSES))
     causes = collections.Counter(loss["cause"] for loss in losses)
     print(f"{len(losses)} episodes lost: " + (", ".join(f"{k} {v}" for k, v in causes.most_common()) or "none"))
+    exits = collections.Counter(loss["exit"] for loss in losses)
+    if losses:
+        print("  left the view by: " + ", ".join(f"{k} {v}" for k, v in exits.most_common()))
     for loss in losses:
-        print(f"  episode {loss['episode']:>4} at step {loss['lost_at_step']:>4} ({loss['kind']}, "
-              f"{loss['distance_m']} m): {loss['cause']:<10} {loss['before']}")
+        above = "" if loss["above_m"] is None else f", intruder {loss['above_m']:+.1f} m above"
+        print(f"  episode {loss['episode']:>4} at step {loss['lost_at_step']:>4} ({loss['kind']}, {loss['exit']}, "
+              f"{loss['distance_m']} m{above}): {loss['cause']:<10} {loss['before']}")
     log.info("wrote %s", out)
     return 0

@@ -7,7 +7,8 @@ import csv
 import numpy as np
 import pytest
 
-from chase.losses import LOSSES_CSV, LossSettings, OcclusionProbe, analyse, classify_step, loss_cause, loss_start
+from chase.losses import (LOSSES_CSV, LossSettings, OcclusionProbe, analyse, classify_step, exit_edge, loss_cause,
+                          loss_start)
 
 
 def _row(episode: int, step: int, *, in_view: bool = True, box: tuple[float, float] | None = (0.5, 0.5),
@@ -70,6 +71,7 @@ def test_an_episode_lost_behind_a_tree_is_called_occlusion_and_written(tmp_path)
                                                                      (3, "box lost", "miss")]
     assert losses[0]["lost_at_step"] == 26 and losses[0]["before"].endswith("oHHHHH")
     assert losses[1]["lost_at_step"] == 10
+    assert [(x["exit"], x["above_m"]) for x in losses] == [("behind", 0.0), ("in view", 0.0)]
 
     # the command: a run folder with an eval_steps.csv in, losses.csv out
     with open(tmp_path / "eval_steps.csv", "w", newline="") as f:
@@ -82,6 +84,20 @@ def test_an_episode_lost_behind_a_tree_is_called_occlusion_and_written(tmp_path)
     assert main(["losses", str(tmp_path)]) == 0  # a second run replaces the file, does not append
     written = list(csv.DictReader(open(tmp_path / LOSSES_CSV)))
     assert [(r["episode"], r["cause"]) for r in written] == [("1", "occlusion"), ("3", "miss")]
+
+
+def test_the_exit_is_the_edge_the_intruder_crossed_and_the_height_is_kept() -> None:
+    assert exit_edge(_row(1, 1, in_view=False, truth=(0.5, -0.2))) == "top"
+    assert exit_edge(_row(1, 1, in_view=False, truth=(1.1, 1.4))) == "bottom"  # farther past the bottom
+    assert exit_edge(_row(1, 1, in_view=False, truth=(-0.3, 0.5))) == "left"
+    assert exit_edge(_row(1, 1, in_view=False, truth=(1.2, 0.5))) == "right"
+    assert exit_edge(_row(1, 1, in_view=False, truth=None)) == "behind"
+    assert exit_edge(_row(1, 1, in_view=False, truth=(0.5, 0.5))) == "range"  # in the image's directions, too far
+    # a pass over a chaser flying 1.5 m below: out by the top, the intruder above
+    rows = [_row(1, k, chaser=(0.0, 0.0, -8.5), intruder=(1.0, 0.0, -10.0), distance=1.8) for k in range(1, 11)]
+    rows += [_row(1, k, in_view=False, box=None, truth=(0.5, -0.4)) for k in range(11, 61)]
+    _, losses = analyse(rows, None)
+    assert [(x["exit"], x["above_m"], x["cause"]) for x in losses] == [("top", 1.5, "close pass")]
 
 
 def test_a_folder_without_the_step_log_is_a_clear_error(tmp_path, caplog) -> None:
