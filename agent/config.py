@@ -105,6 +105,18 @@ camera_pitch_arg = bounded_float("camera pitch", -90.0, 90.0, unit="degrees")
 approach_brake_gain_arg = bounded_float("approach brake gain", 0.0)
 
 
+def warn_on_camera_pitch(policy: object, camera_pitch_deg: float) -> None:
+    """Log a warning when a trained policy's camera tilt (its checkpoint's ``camera_pitch_deg``;
+    checkpoints without it were trained level) is not the one it is about to fly with."""
+    meta = getattr(policy, "metadata", None)
+    if not isinstance(meta, dict) or "action_scale" not in meta:  # not a trained checkpoint (the PID)
+        return
+    trained = float(meta.get("camera_pitch_deg", 0.0))
+    if abs(trained - camera_pitch_deg) > 0.5:
+        log.warning("the policy was trained with the camera tilted %g deg and flies with %g deg (--camera-pitch)",
+                    trained, camera_pitch_deg)
+
+
 def approach_brake_from_args(args: argparse.Namespace) -> "ApproachBrakeConfig | None":
     """The brake at the control period, or None when ``--approach-brake`` is 0 (or absent)."""
     from agent.approach_brake import ApproachBrakeConfig

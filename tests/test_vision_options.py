@@ -76,6 +76,23 @@ def test_the_camera_pitch_reaches_the_sitl_and_the_ground_truth() -> None:
     assert env_config_from_args(_args(), "udpin:127.0.0.1:14550").camera_mount_pitch_deg == 0.0
 
 
+def test_a_policy_flown_with_another_camera_tilt_than_it_was_trained_with_is_warned_of(caplog) -> None:
+    from agent.config import warn_on_camera_pitch
+    from agent.policy import load_policy
+
+    shipped = load_policy("shipped")  # trained level: its checkpoint predates camera_pitch_deg
+    with caplog.at_level("WARNING", logger="agent.config"):
+        warn_on_camera_pitch(shipped, 0.0)
+        warn_on_camera_pitch(load_policy("pid"), 15.0)  # the PID has no training camera
+        assert not caplog.records
+        warn_on_camera_pitch(shipped, 15.0)
+        assert "trained with the camera tilted 0 deg and flies with 15 deg" in caplog.text
+        caplog.clear()
+        shipped.agent.metadata["camera_pitch_deg"] = 15.0  # as chase train --camera-pitch 15 writes it
+        warn_on_camera_pitch(shipped, 15.0)
+        assert not caplog.records
+
+
 def test_the_larger_input_gets_its_own_threshold_and_a_near_detector() -> None:
     main, near = detector_pair(None, (640, 480))
     assert main.score_threshold == near.score_threshold == LARGE_INPUT_SCORE_THRESHOLD
