@@ -62,6 +62,7 @@ class ReplayConfig:
     min_altitude_m: float = 0.0  # the chaser's altitude floor above home (0: off)
     detector: str | None = None
     camera_size: tuple[int, int] = VISION_CAMERA_SIZE  # frames, with the SITL started here: its resolution
+    camera_pitch_deg: float = 0.0  # the camera's tilt up from the nose (the SITL's --camera-pitch)
     instance: int = 0
     connect: str | None = None
     sitl_args: list[str] = field(default_factory=list)
@@ -131,13 +132,16 @@ def prepare(cfg: ReplayConfig) -> PreparedReplay:
 
 def load_replay_policy(cfg: ReplayConfig) -> tuple[Any, Any]:
     """The policy and the action scale it was trained with (``agent.evaluate``'s loader); BadInput if unknown."""
+    from agent.config import warn_on_camera_pitch
     from agent.evaluate import load_policy_and_settings
     from agent.policy import PolicyNotFound
 
     try:
-        return load_policy_and_settings(cfg.policy, argparse.Namespace())
+        policy, scale = load_policy_and_settings(cfg.policy, argparse.Namespace())
     except (PolicyNotFound, ValueError) as exc:
         raise BadInput(str(exc)) from None
+    warn_on_camera_pitch(policy, cfg.camera_pitch_deg)
+    return policy, scale
 
 
 # -- one replay -----------------------------------------------------------------------------------
@@ -177,7 +181,8 @@ def _env_args(prep: PreparedReplay) -> argparse.Namespace:
         extra += ["--speedup", "1"]
     return argparse.Namespace(connect=cfg.connect, instance=cfg.instance, mission=str(prep.mission_path),
                               sitl_arg=extra + list(cfg.sitl_args), tlog=True, lockstep=not cfg.realtime,
-                              source="tracker" if cfg.camera == "tracker" else "vision", camera_size=cfg.camera_size)
+                              source="tracker" if cfg.camera == "tracker" else "vision", camera_size=cfg.camera_size,
+                              camera_pitch=cfg.camera_pitch_deg)
 
 
 def _env_config(prep: PreparedReplay, trained_scale: Any) -> Any:
@@ -197,6 +202,7 @@ def _env_config(prep: PreparedReplay, trained_scale: Any) -> Any:
                      detector_input=None if cfg.connect else cfg.camera_size,
                      camera_aspect=4.0 / 3.0 if cfg.connect or cfg.camera == "tracker"
                      else cfg.camera_size[0] / cfg.camera_size[1],
+                     camera_mount_pitch_deg=cfg.camera_pitch_deg,
                      altitude_floor=AltitudeFloor(min_m=cfg.min_altitude_m), reward=reward)
 
 
@@ -304,6 +310,7 @@ def _finish_folder(prep: PreparedReplay, failure: str | None, wall_s: float, fra
                    extra={"wall_s": round(wall_s, 3),
                           "sim_to_wall": round(metrics["duration_s"] / wall_s, 3) if wall_s > 0 else None,
                           "camera_frames": frames_seen,
+                          "camera_pitch_deg": cfg.camera_pitch_deg,
                           "video": "camera frames" if frames_seen else "synthetic view (no camera frames)",
                           "tlog": AGENT_TLOG if cfg.connect else TLOG})
     doc = write_metrics(prep.run_dir / METRICS_JSON, metrics, info)
@@ -390,6 +397,9 @@ def run_all(cfg: ReplayConfig, names: list[str] | None = None) -> tuple[int, lis
 
 # -- CLI ------------------------------------------------------------------------------------------
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from agent.action import min_altitude_arg
+    from agent.config import camera_pitch_arg
+
     parser.add_argument("mission", nargs="?", default=None,
                         help="library mission name (see missions/) or a mission YAML file; omit with --all")
     parser.add_argument("--all", action="store_true", help="replay every library mission and print one table")
@@ -407,8 +417,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="simulated seconds to fly (default: the mission's duration)")
     parser.add_argument("--control-period", type=float, default=0.1, help="seconds of simulated time per step")
     parser.add_argument("--action-scale", choices=("default", "paper"), default="default")
-    parser.add_argument("--min-altitude", type=float, default=0.0, metavar="M",
+    parser.add_argument("--min-altitude", type=min_altitude_arg, default=0.0, metavar="M",
                         help="never command the chaser below M metres above home (default 0: off)")
+    parser.add_argument("--camera-pitch", type=camera_pitch_arg, default=0.0, metavar="DEG",
+                        help="the camera's tilt up from the chaser's nose, deg (default 0; as chase eval's "
+                             "--camera-pitch: a SITL started here mounts its camera so, and the truth's field "
+                             "of view uses it)")
     parser.add_argument("--detector", default=None, help="--camera frames: detector weights, a detector.onnx or a folder holding one (default: shipped)")
     add_camera_size_argument(parser)
     parser.add_argument("-I", "--instance", type=int, default=0, help="SITL instance N (ports 5760+10N, 14550+10N)")
@@ -426,6 +440,7 @@ def config_from_args(args: argparse.Namespace) -> ReplayConfig:
                         realtime=args.realtime, camera=args.camera, duration_s=args.duration,
                         control_period_s=args.control_period, action_scale=args.action_scale,
                         min_altitude_m=args.min_altitude, detector=args.detector, camera_size=args.camera_size,
+                        camera_pitch_deg=args.camera_pitch,
                         instance=args.instance, connect=args.connect, sitl_args=list(args.sitl_arg),
                         video=not args.no_video, progress=not args.no_progress)
 

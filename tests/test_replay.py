@@ -354,3 +354,24 @@ def test_command_line_exit_status_and_message(tmp_path: Path) -> None:
                           env={**__import__("os").environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])})
     assert proc.returncode == 2 and "no such mission file or library mission" in proc.stderr
     assert not (tmp_path / "runs").exists()
+
+
+def test_the_camera_pitch_reaches_the_sitl_the_ground_truth_and_the_run_folder(tmp_path: Path) -> None:
+    from agent.sitl_process import SitlOptions, SitlProcess
+    from chase.replay import _env_args, _env_config
+
+    prep = prepare(ReplayConfig(mission="zigzag", policy="pid", camera_pitch_deg=15.0, out=tmp_path / "p"))
+    args = _env_args(prep)
+    assert args.camera_pitch == 15.0 and _env_config(prep, None).camera_mount_pitch_deg == 15.0
+    cmd = SitlProcess(SitlOptions(camera_pitch_deg=args.camera_pitch)).command()
+    assert cmd[cmd.index("--camera-pitch") + 1] == "15"
+    assert _env_config(prepare(ReplayConfig(mission="zigzag", policy="pid")), None).camera_mount_pitch_deg == 0.0
+
+    out = tmp_path / "run"
+    assert _replay_against_fake(out, "--camera-pitch", "15", "--no-video") == 0
+    assert json.loads((out / "metrics.json").read_text())["camera_pitch_deg"] == 15.0
+    for bad in ("91", "nan", "up"):
+        with pytest.raises(SystemExit):
+            main(["replay", "zigzag", "--policy", "pid", "--camera-pitch", bad])
+    with pytest.raises(SystemExit):
+        main(["replay", "zigzag", "--policy", "pid", "--min-altitude", "-1"])
