@@ -1,6 +1,7 @@
 """``chase losses RUN``: where a vision evaluation lost the intruder, per step and per lost episode.
 
-Reads ``RUN/eval_steps.csv`` (``chase eval --source vision --out RUN``). The log's ``true_in_view``
+Reads ``RUN/eval_steps.csv`` (``chase eval --source vision --out RUN``), or ``RUN/endurance_steps.csv``
+(``chase eval --endurance N --out RUN``). The log's ``true_in_view``
 is geometric (the intruder inside the camera's field of view); this adds what the camera could
 actually see: for each in-view step where the policy's box was not on the intruder, the renderer's
 depth test along the chaser's line of sight (trees, terrain, cars of the SITL's scene) says whether
@@ -36,7 +37,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from agent.logging_utils import EVAL_STEPS_CSV, CsvLogger
+from agent.logging_utils import ENDURANCE_STEPS_CSV, EVAL_STEPS_CSV, CsvLogger
 
 log = logging.getLogger(__name__)
 
@@ -57,7 +58,7 @@ class LossSettings:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("run", type=Path, help=f"run folder holding {EVAL_STEPS_CSV} (chase eval --out RUN)")
+    parser.add_argument("run", type=Path, help=f"run folder holding {EVAL_STEPS_CSV} or {ENDURANCE_STEPS_CSV} (chase eval --out RUN)")
     parser.add_argument("--scene-seed", type=int, default=0, help="the SITL's --scene-seed (default 0)")
     d = LossSettings()
     parser.add_argument("--on-radius", type=float, default=d.on_radius,
@@ -170,9 +171,11 @@ def analyse(rows: list[dict[str, Any]], probe: OcclusionProbe | None, s: LossSet
         if start is not None:
             kind, before = "out of view", classes[max(0, start - s.window):start]
             exit_to = exit_edge(steps[start])
-        elif len(steps) < full_length and len(steps) >= s.lost_steps:
-            # ended early with the intruder still in the field of view: the policy's box was gone
-            # for the last lost_steps steps (the environment's own end); read those steps too
+        elif len(steps) >= s.lost_steps and (len(steps) < full_length or not any(
+                _floats(r, "box_cx", "box_cy") for r in steps[-s.lost_steps:])):
+            # ended early (or, alone in an endurance log, with no box at the end) with the intruder
+            # still in the field of view: the policy's box was gone for the last lost_steps steps
+            # (the environment's own end); read those steps too
             start = len(steps) - s.lost_steps
             kind, before = "box lost", classes[max(0, start - s.window):]
             exit_to = "in view"
@@ -193,9 +196,11 @@ def run(args: argparse.Namespace) -> int:
     if args.lost_steps < 1 or args.window < 1 or not args.on_radius > 0 or not args.close_m >= 0:
         log.error("--lost-steps and --window must be >= 1, --on-radius > 0 and --close-m >= 0")
         return 2
-    path = Path(args.run) / EVAL_STEPS_CSV
-    if not path.is_file():
-        log.error("no %s in %s: run `chase eval --source vision --out %s` first", EVAL_STEPS_CSV, args.run, args.run)
+    path = next((Path(args.run) / name for name in (EVAL_STEPS_CSV, ENDURANCE_STEPS_CSV)
+                 if (Path(args.run) / name).is_file()), None)
+    if path is None:
+        log.error("no %s or %s in %s: run `chase eval --source vision --out %s` first",
+                  EVAL_STEPS_CSV, ENDURANCE_STEPS_CSV, args.run, args.run)
         return 1
     with open(path, newline="") as f:
         rows = list(csv.DictReader(f))

@@ -117,3 +117,20 @@ def test_unreadable_cells_are_not_a_box(value) -> None:
     row = _row(1, 1)
     row["box_cx"] = value
     assert classify_step(row, None) == "miss"
+
+
+def test_an_endurance_log_is_read_and_its_end_without_a_box_is_a_loss(tmp_path) -> None:
+    tracked = [_row(1, k) for k in range(1, 200)]
+    assert analyse(tracked, None)[1] == []  # one episode that kept its box to the end: nothing lost
+    rows = [_row(1, k) for k in range(1, 150)] + [_row(1, k, box=None) for k in range(150, 200)]
+    _, losses = analyse(rows, None)
+    assert [(x["episode"], x["kind"], x["lost_at_step"], x["cause"]) for x in losses] == [(1, "box lost", 150, "miss")]
+
+    with open(tmp_path / "endurance_steps.csv", "w", newline="") as f:  # what chase eval --endurance writes
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    from chase.cli import main
+
+    assert main(["losses", str(tmp_path), "--no-progress"]) == 0
+    assert [r["lost_at_step"] for r in csv.DictReader(open(tmp_path / LOSSES_CSV))] == ["150"]
