@@ -63,6 +63,9 @@ class ReplayConfig:
     detector: str | None = None
     camera_size: tuple[int, int] = VISION_CAMERA_SIZE  # frames, with the SITL started here: its resolution
     camera_pitch_deg: float = 0.0  # the camera's tilt up from the nose (the SITL's --camera-pitch)
+    aim_offset: float = 0.0  # --aim-offset H (agent.aim_offset; 0: off)
+    approach_brake: float = 0.0  # --approach-brake GAIN (agent.approach_brake; 0: off)
+    pid_gains: tuple[tuple[str, Any], ...] = ()  # --pid-gain KEY=VALUE pairs (agent.pid.PidGains)
     instance: int = 0
     connect: str | None = None
     sitl_args: list[str] = field(default_factory=list)
@@ -132,16 +135,17 @@ def prepare(cfg: ReplayConfig) -> PreparedReplay:
 
 def load_replay_policy(cfg: ReplayConfig) -> tuple[Any, Any]:
     """The policy and the action scale it was trained with (``agent.evaluate``'s loader); BadInput if unknown."""
-    from agent.config import warn_on_camera_pitch
     from agent.evaluate import load_policy_and_settings
     from agent.policy import PolicyNotFound
 
+    # the options chase eval's loader reads (it also warns on a camera tilt the policy was not trained with)
+    options = argparse.Namespace(camera_pitch=cfg.camera_pitch_deg, aim_offset=cfg.aim_offset,
+                                 approach_brake=cfg.approach_brake, control_period=cfg.control_period_s,
+                                 pid_gain=list(cfg.pid_gains))
     try:
-        policy, scale = load_policy_and_settings(cfg.policy, argparse.Namespace())
+        return load_policy_and_settings(cfg.policy, options)
     except (PolicyNotFound, ValueError) as exc:
         raise BadInput(str(exc)) from None
-    warn_on_camera_pitch(policy, cfg.camera_pitch_deg)
-    return policy, scale
 
 
 # -- one replay -----------------------------------------------------------------------------------
@@ -311,6 +315,7 @@ def _finish_folder(prep: PreparedReplay, failure: str | None, wall_s: float, fra
                           "sim_to_wall": round(metrics["duration_s"] / wall_s, 3) if wall_s > 0 else None,
                           "camera_frames": frames_seen,
                           "camera_pitch_deg": cfg.camera_pitch_deg,
+                          "aim_offset": cfg.aim_offset, "approach_brake": cfg.approach_brake,
                           "video": "camera frames" if frames_seen else "synthetic view (no camera frames)",
                           "tlog": AGENT_TLOG if cfg.connect else TLOG})
     doc = write_metrics(prep.run_dir / METRICS_JSON, metrics, info)
@@ -398,7 +403,8 @@ def run_all(cfg: ReplayConfig, names: list[str] | None = None) -> tuple[int, lis
 # -- CLI ------------------------------------------------------------------------------------------
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from agent.action import min_altitude_arg
-    from agent.config import camera_pitch_arg
+    from agent.config import (add_aim_offset_argument, add_approach_brake_argument, add_pid_gain_argument,
+                              camera_pitch_arg)
 
     parser.add_argument("mission", nargs="?", default=None,
                         help="library mission name (see missions/) or a mission YAML file; omit with --all")
@@ -423,6 +429,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the camera's tilt up from the chaser's nose, deg (default 0; as chase eval's "
                              "--camera-pitch: a SITL started here mounts its camera so, and the truth's field "
                              "of view uses it)")
+    add_aim_offset_argument(parser)
+    add_approach_brake_argument(parser)
+    add_pid_gain_argument(parser)
     parser.add_argument("--detector", default=None, help="--camera frames: detector weights, a detector.onnx or a folder holding one (default: shipped)")
     add_camera_size_argument(parser)
     parser.add_argument("-I", "--instance", type=int, default=0, help="SITL instance N (ports 5760+10N, 14550+10N)")
@@ -440,7 +449,8 @@ def config_from_args(args: argparse.Namespace) -> ReplayConfig:
                         realtime=args.realtime, camera=args.camera, duration_s=args.duration,
                         control_period_s=args.control_period, action_scale=args.action_scale,
                         min_altitude_m=args.min_altitude, detector=args.detector, camera_size=args.camera_size,
-                        camera_pitch_deg=args.camera_pitch,
+                        camera_pitch_deg=args.camera_pitch, aim_offset=args.aim_offset,
+                        approach_brake=args.approach_brake, pid_gains=tuple(args.pid_gain),
                         instance=args.instance, connect=args.connect, sitl_args=list(args.sitl_arg),
                         video=not args.no_video, progress=not args.no_progress)
 

@@ -368,10 +368,40 @@ def test_the_camera_pitch_reaches_the_sitl_the_ground_truth_and_the_run_folder(t
     assert _env_config(prepare(ReplayConfig(mission="zigzag", policy="pid")), None).camera_mount_pitch_deg == 0.0
 
     out = tmp_path / "run"
-    assert _replay_against_fake(out, "--camera-pitch", "15", "--no-video") == 0
-    assert json.loads((out / "metrics.json").read_text())["camera_pitch_deg"] == 15.0
+    assert _replay_against_fake(out, "--camera-pitch", "15", "--no-video", "--aim-offset", "0.1",
+                                "--pid-gain", "yaw_kp=0.7") == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert (metrics["camera_pitch_deg"], metrics["aim_offset"], metrics["approach_brake"]) == (15.0, 0.1, 0.0)
     for bad in ("91", "nan", "up"):
         with pytest.raises(SystemExit):
             main(["replay", "zigzag", "--policy", "pid", "--camera-pitch", bad])
     with pytest.raises(SystemExit):
         main(["replay", "zigzag", "--policy", "pid", "--min-altitude", "-1"])
+
+
+def test_the_policy_options_reach_the_policy_and_a_tilt_it_was_trained_with_is_not_warned_of(
+        tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    import torch
+
+    from agent.aim_offset import AimOffset
+    from agent.approach_brake import ApproachBrake
+    from chase.replay import load_replay_policy
+
+    ckpt = torch.load("agent/weights/ddpg_chaser.pt", map_location="cpu", weights_only=False)
+    ckpt["metadata"]["camera_pitch_deg"] = 15.0  # as chase train --camera-pitch 15 writes it
+    tilted = tmp_path / "tilted.pt"
+    torch.save(ckpt, tilted)
+    with caplog.at_level(logging.WARNING, logger="agent.config"):
+        load_replay_policy(ReplayConfig(policy=str(tilted), camera_pitch_deg=15.0))
+        assert not caplog.records  # flown with the tilt it was trained with
+        load_replay_policy(ReplayConfig(policy=str(tilted)))
+        assert len(caplog.records) == 1 and "trained with the camera tilted 15 deg and flies with 0 deg" in caplog.text
+
+    plain, _ = load_replay_policy(ReplayConfig(policy="shipped"))
+    assert not isinstance(plain, (AimOffset, ApproachBrake))
+    wrapped, _ = load_replay_policy(ReplayConfig(policy="shipped", aim_offset=0.15, approach_brake=3.0))
+    assert isinstance(wrapped, (AimOffset, ApproachBrake)) and type(wrapped) is not type(plain)
+    pid, _ = load_replay_policy(ReplayConfig(policy="pid", control_period_s=0.05, pid_gains=(("yaw_kp", 1.5),)))
+    assert pid.gains.yaw_kp == 1.5 and pid.gains.dt == 0.05
+    with pytest.raises(SystemExit):
+        main(["replay", "zigzag", "--policy", "pid", "--aim-offset", "0.9"])
