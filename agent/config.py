@@ -50,10 +50,7 @@ def add_env_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--no-ego-motion", action="store_true",
                    help="vision: do not turn the box filter's track by the camera's own rotation "
                         "(see agent/vision/ego_motion.py)")
-    g.add_argument("--camera-pitch", type=camera_pitch_arg, default=0.0, metavar="DEG",
-                   help="the camera's tilt up from the chaser's nose, deg (default 0: the paper's forward camera). "
-                        "A SITL started for you mounts its camera so; with --connect give the camera's own: "
-                        "the ground truth's field of view and the box filter's ego-motion use it")
+    add_camera_pitch_argument(g)
     g.add_argument("--control-period", type=float, default=0.1, help="seconds of simulated time per step")
     g.add_argument("--action-scale", choices=("default", "paper"), default="default",
                    help="action limits: default (8/3/3 m/s, 90 deg/s) or paper (1 m/s, 1 rad/s)")
@@ -71,6 +68,14 @@ def add_pid_gain_argument(group: argparse.ArgumentParser | argparse._ArgumentGro
                        metavar="KEY=VALUE",
                        help="override a PID setting (agent.pid.PidGains) for --policy pid and for chase train's "
                             "demonstrations, e.g. --pid-gain search_edge=0.6 (repeatable)")
+
+
+def add_camera_pitch_argument(parser: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
+    """``--camera-pitch DEG``: the camera's tilt (chase eval/train/replay; fly has its own alias)."""
+    parser.add_argument("--camera-pitch", type=camera_pitch_arg, default=0.0, metavar="DEG",
+                        help="the camera's tilt up from the chaser's nose, deg (default 0: the paper's forward "
+                             "camera). A SITL started for you mounts its camera so; with --connect give the "
+                             "camera's own: the ground truth's field of view and the box filter's ego-motion use it")
 
 
 def add_approach_brake_argument(parser: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:

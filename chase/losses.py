@@ -196,8 +196,8 @@ def run(args: argparse.Namespace) -> int:
     if args.lost_steps < 1 or args.window < 1 or not args.on_radius > 0 or not args.close_m >= 0:
         log.error("--lost-steps and --window must be >= 1, --on-radius > 0 and --close-m >= 0")
         return 2
-    path = next((Path(args.run) / name for name in (EVAL_STEPS_CSV, ENDURANCE_STEPS_CSV)
-                 if (Path(args.run) / name).is_file()), None)
+    run_dir = Path(args.run)
+    path = next((p for p in (run_dir / EVAL_STEPS_CSV, run_dir / ENDURANCE_STEPS_CSV) if p.is_file()), None)
     if path is None:
         log.error("no %s or %s in %s: run `chase eval --source vision --out %s` first",
                   EVAL_STEPS_CSV, ENDURANCE_STEPS_CSV, args.run, args.run)

@@ -403,8 +403,8 @@ def run_all(cfg: ReplayConfig, names: list[str] | None = None) -> tuple[int, lis
 # -- CLI ------------------------------------------------------------------------------------------
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from agent.action import min_altitude_arg
-    from agent.config import (add_aim_offset_argument, add_approach_brake_argument, add_pid_gain_argument,
-                              camera_pitch_arg)
+    from agent.config import (add_aim_offset_argument, add_approach_brake_argument, add_camera_pitch_argument,
+                              add_pid_gain_argument)
 
     parser.add_argument("mission", nargs="?", default=None,
                         help="library mission name (see missions/) or a mission YAML file; omit with --all")
@@ -425,10 +425,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--action-scale", choices=("default", "paper"), default="default")
     parser.add_argument("--min-altitude", type=min_altitude_arg, default=0.0, metavar="M",
                         help="never command the chaser below M metres above home (default 0: off)")
-    parser.add_argument("--camera-pitch", type=camera_pitch_arg, default=0.0, metavar="DEG",
-                        help="the camera's tilt up from the chaser's nose, deg (default 0; as chase eval's "
-                             "--camera-pitch: a SITL started here mounts its camera so, and the truth's field "
-                             "of view uses it)")
+    add_camera_pitch_argument(parser)
     add_aim_offset_argument(parser)
     add_approach_brake_argument(parser)
     add_pid_gain_argument(parser)

@@ -385,9 +385,10 @@ def test_the_policy_options_reach_the_policy_and_a_tilt_it_was_trained_with_is_n
 
     from agent.aim_offset import AimOffset
     from agent.approach_brake import ApproachBrake
+    from agent.policy import SHIPPED_WEIGHTS
     from chase.replay import load_replay_policy
 
-    ckpt = torch.load("agent/weights/ddpg_chaser.pt", map_location="cpu", weights_only=False)
+    ckpt = torch.load(SHIPPED_WEIGHTS, map_location="cpu", weights_only=False)
     ckpt["metadata"]["camera_pitch_deg"] = 15.0  # as chase train --camera-pitch 15 writes it
     tilted = tmp_path / "tilted.pt"
     torch.save(ckpt, tilted)
