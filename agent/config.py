@@ -93,6 +93,14 @@ def add_aim_offset_argument(parser: argparse.ArgumentParser | argparse._Argument
                              "e.g. 0.15; default 0: off)")
 
 
+def add_search_argument(parser: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
+    """``--search policy|pid``: who flies while the box is lost (``agent.pid_search``)."""
+    parser.add_argument("--search", choices=("policy", "pid"), default="policy",
+                        help="who flies while the intruder's box is lost: the policy itself (default), or the PID's "
+                             "search (hold the heading and climb / descend after a box that left by the top / "
+                             "bottom, else turn towards the side it left by; agent.pid_search)")
+
+
 aim_offset_arg = bounded_float("aim offset", 0.0, 0.5, high_open=True, unit="image heights")
 
 

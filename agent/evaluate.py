@@ -46,9 +46,9 @@ import numpy as np
 
 from agent import mavlink_numbers as wc
 from agent.action import ActionScale
-from agent.config import (add_aim_offset_argument, add_approach_brake_argument, add_env_arguments, aim_offset_from_args,
-                          approach_brake_from_args, detector_problem, env_config_from_args, open_env,
-                          pid_gains_from_args, warn_on_camera_pitch)
+from agent.config import (add_aim_offset_argument, add_approach_brake_argument, add_env_arguments, add_search_argument,
+                          aim_offset_from_args, approach_brake_from_args, detector_problem, env_config_from_args,
+                          open_env, pid_gains_from_args, warn_on_camera_pitch)
 from agent.env import EnvConfig
 from agent.logging_utils import (ENDURANCE_STEPS_CSV, EVAL_COLUMNS, EVAL_CSV, EVAL_STEPS_CSV, STEP_COLUMNS,
                                  CsvLogger)
@@ -127,6 +127,9 @@ class EpisodeResult:
                 "true_in_view_fraction": self.true_in_view_fraction, "tracked_truth": self.tracked_truth}
 
 
+ACTION_COLUMNS = ("act_forward", "act_lateral", "act_vertical", "act_yaw")
+
+
 def _box_columns(box: Any, true_centre: tuple[float, float] | None) -> dict[str, float | None]:
     """The step log's box_cx, box_cy, box_w (the policy's box) and true_cx, true_cy (the truth)."""
     out: dict[str, float | None] = dict.fromkeys(("box_cx", "box_cy", "box_w", "true_cx", "true_cy"))
@@ -183,6 +186,7 @@ def run_episode(env: Any, policy: Any, sim_seed: int, *, episode: int = 0, step_
                 "penalty": info["penalty"], "reward": reward, "distance_m": info["distance_m"],
                 "true_in_view": None if info.get("truly_in_view") is None else int(info["truly_in_view"]),
                 **_box_columns(info.get("box"), info.get("true_centre")),
+                **dict(zip(ACTION_COLUMNS, np.asarray(action, dtype=float).tolist())),
             })
     res.lost = bool(info.get("lost"))
     res.failure = info.get("failure")
@@ -235,6 +239,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_env_arguments(parser)
     add_approach_brake_argument(parser)
     add_aim_offset_argument(parser)
+    add_search_argument(parser)
 
 
 def _episode_list(text: str) -> list[int]:
@@ -262,7 +267,8 @@ def load_policy_and_settings(spec: str, args: argparse.Namespace) -> tuple[Any, 
     from agent.policy import load_policy
 
     policy = load_policy(spec, pid_gains=pid_gains_from_args(args), torch_threads=1,
-                         approach_brake=approach_brake_from_args(args), aim_offset=aim_offset_from_args(args))
+                         approach_brake=approach_brake_from_args(args), aim_offset=aim_offset_from_args(args),
+                         search=getattr(args, "search", "policy"))
     warn_on_camera_pitch(policy, getattr(args, "camera_pitch", 0.0))
     meta = getattr(policy, "metadata", None) or {}
     scale = ActionScale(**meta["action_scale"]) if "action_scale" in meta else None

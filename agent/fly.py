@@ -59,7 +59,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="vision: do not turn the box filter's track by the camera's own rotation")
     parser.add_argument("--camera-hfov", type=float, default=90.0,
                         help="vision: the camera's horizontal field of view in degrees (ego-motion warp)")
-    from agent.config import add_aim_offset_argument, add_approach_brake_argument, add_pid_gain_argument, camera_pitch_arg
+    from agent.config import (add_aim_offset_argument, add_approach_brake_argument, add_pid_gain_argument,
+                              add_search_argument, camera_pitch_arg)
 
     parser.add_argument("--camera-pitch", "--camera-mount-pitch", dest="camera_mount_pitch", type=camera_pitch_arg,
                         default=0.0, metavar="DEG",
@@ -73,6 +74,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_pid_gain_argument(parser)
     add_approach_brake_argument(parser)
     add_aim_offset_argument(parser)
+    add_search_argument(parser)
     parser.add_argument("--duration", type=float, default=None, help="seconds to chase (default: until Ctrl-C)")
     parser.add_argument("--min-altitude", type=min_altitude_arg, default=3.0, metavar="M",
                         help="never command a descent below M metres above home; below it, climb (default 3; "
@@ -142,7 +144,8 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         policy = load_policy(args.policy, pid_gains=pid_gains_from_args(args), torch_threads=1,
-                             approach_brake=approach_brake_from_args(args), aim_offset=aim_offset_from_args(args))
+                             approach_brake=approach_brake_from_args(args), aim_offset=aim_offset_from_args(args),
+                             search=args.search)
     except (PolicyNotFound, ValueError) as exc:
         log.error("refusing to fly: %s", exc)
         return EXIT_REFUSED

@@ -15,7 +15,9 @@ A run folder (``chase train --out RUN`` / ``chase eval --out RUN``) holds:
   align, track, penalty, reward, the true distance_m, true_in_view (ground truth, 0/1), the
   policy's box (centre box_cx, box_cy and width box_w, normalised to the image) and where the
   intruder truly is in the image (true_cx, true_cy, same units; empty when behind the camera), so a
-  box on clutter shows as a box far from the truth.
+  box on clutter shows as a box far from the truth; then the normalised action flown on that step
+  (act_forward, act_lateral, act_vertical: + forward / right / down, act_yaw: + clockwise; each in
+  [-1, 1], scaled by the run's action limits).
 
 Empty cells mean "not available". Rows are flushed as written, so a killed run keeps its log, and a
 resumed run appends to it.
@@ -49,6 +51,7 @@ STEP_COLUMNS = (
     "chaser_n", "chaser_e", "chaser_d", "intruder_n", "intruder_e", "intruder_d",
     "in_view", "align", "track", "penalty", "reward", "distance_m", "true_in_view",
     "box_cx", "box_cy", "box_w", "true_cx", "true_cy",
+    "act_forward", "act_lateral", "act_vertical", "act_yaw",
 )
 
 

@@ -65,6 +65,7 @@ class ReplayConfig:
     camera_pitch_deg: float = 0.0  # the camera's tilt up from the nose (the SITL's --camera-pitch)
     aim_offset: float = 0.0  # --aim-offset H (agent.aim_offset; 0: off)
     approach_brake: float = 0.0  # --approach-brake GAIN (agent.approach_brake; 0: off)
+    search: str = "policy"  # --search policy|pid (agent.pid_search)
     pid_gains: tuple[tuple[str, Any], ...] = ()  # --pid-gain KEY=VALUE pairs (agent.pid.PidGains)
     instance: int = 0
     connect: str | None = None
@@ -141,7 +142,7 @@ def load_replay_policy(cfg: ReplayConfig) -> tuple[Any, Any]:
     # the options chase eval's loader reads (it also warns on a camera tilt the policy was not trained with)
     options = argparse.Namespace(camera_pitch=cfg.camera_pitch_deg, aim_offset=cfg.aim_offset,
                                  approach_brake=cfg.approach_brake, control_period=cfg.control_period_s,
-                                 pid_gain=list(cfg.pid_gains))
+                                 pid_gain=list(cfg.pid_gains), search=cfg.search)
     try:
         return load_policy_and_settings(cfg.policy, options)
     except (PolicyNotFound, ValueError) as exc:
@@ -315,7 +316,7 @@ def _finish_folder(prep: PreparedReplay, failure: str | None, wall_s: float, fra
                           "sim_to_wall": round(metrics["duration_s"] / wall_s, 3) if wall_s > 0 else None,
                           "camera_frames": frames_seen,
                           "camera_pitch_deg": cfg.camera_pitch_deg,
-                          "aim_offset": cfg.aim_offset, "approach_brake": cfg.approach_brake,
+                          "aim_offset": cfg.aim_offset, "approach_brake": cfg.approach_brake, "search": cfg.search,
                           "video": "camera frames" if frames_seen else "synthetic view (no camera frames)",
                           "tlog": AGENT_TLOG if cfg.connect else TLOG})
     doc = write_metrics(prep.run_dir / METRICS_JSON, metrics, info)
@@ -404,7 +405,7 @@ def run_all(cfg: ReplayConfig, names: list[str] | None = None) -> tuple[int, lis
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from agent.action import min_altitude_arg
     from agent.config import (add_aim_offset_argument, add_approach_brake_argument, add_camera_pitch_argument,
-                              add_pid_gain_argument)
+                              add_pid_gain_argument, add_search_argument)
 
     parser.add_argument("mission", nargs="?", default=None,
                         help="library mission name (see missions/) or a mission YAML file; omit with --all")
@@ -428,6 +429,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_camera_pitch_argument(parser)
     add_aim_offset_argument(parser)
     add_approach_brake_argument(parser)
+    add_search_argument(parser)
     add_pid_gain_argument(parser)
     parser.add_argument("--detector", default=None, help="--camera frames: detector weights, a detector.onnx or a folder holding one (default: shipped)")
     add_camera_size_argument(parser)
@@ -447,7 +449,7 @@ def config_from_args(args: argparse.Namespace) -> ReplayConfig:
                         control_period_s=args.control_period, action_scale=args.action_scale,
                         min_altitude_m=args.min_altitude, detector=args.detector, camera_size=args.camera_size,
                         camera_pitch_deg=args.camera_pitch, aim_offset=args.aim_offset,
-                        approach_brake=args.approach_brake, pid_gains=tuple(args.pid_gain),
+                        approach_brake=args.approach_brake, search=args.search, pid_gains=tuple(args.pid_gain),
                         instance=args.instance, connect=args.connect, sitl_args=list(args.sitl_arg),
                         video=not args.no_video, progress=not args.no_progress)
 

@@ -3,6 +3,7 @@ kinematic lockstep peer over real UDP (``--connect``). The real-SITL replay is i
 
 from __future__ import annotations
 
+import argparse
 import csv
 import json
 import logging
@@ -372,6 +373,7 @@ def test_the_camera_pitch_reaches_the_sitl_the_ground_truth_and_the_run_folder(t
                                 "--pid-gain", "yaw_kp=0.7") == 0
     metrics = json.loads((out / "metrics.json").read_text())
     assert (metrics["camera_pitch_deg"], metrics["aim_offset"], metrics["approach_brake"]) == (15.0, 0.1, 0.0)
+    assert metrics["search"] == "policy"
     for bad in ("91", "nan", "up"):
         with pytest.raises(SystemExit):
             main(["replay", "zigzag", "--policy", "pid", "--camera-pitch", bad])
@@ -404,5 +406,17 @@ def test_the_policy_options_reach_the_policy_and_a_tilt_it_was_trained_with_is_n
     assert isinstance(wrapped, (AimOffset, ApproachBrake)) and type(wrapped) is not type(plain)
     pid, _ = load_replay_policy(ReplayConfig(policy="pid", control_period_s=0.05, pid_gains=(("yaw_kp", 1.5),)))
     assert pid.gains.yaw_kp == 1.5 and pid.gains.dt == 0.05
+    from agent.pid_search import PidSearch
+
+    searching, _ = load_replay_policy(ReplayConfig(policy="shipped", search="pid", control_period_s=0.05,
+                                                   pid_gains=(("search_yaw", 0.8),)))
+    assert isinstance(searching, PidSearch) and searching.pid.gains.search_yaw == 0.8
+    assert searching.pid.gains.dt == 0.05
+    from chase.replay import add_arguments, config_from_args
+
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    assert config_from_args(parser.parse_args(["zigzag", "--search", "pid"])).search == "pid"
+    assert config_from_args(parser.parse_args(["zigzag"])).search == "policy"
     with pytest.raises(SystemExit):
         main(["replay", "zigzag", "--policy", "pid", "--aim-offset", "0.9"])

@@ -56,6 +56,12 @@ def test_eval_on_two_workers_equals_the_serial_eval(tmp_path) -> None:
             zip(steps["box_cx"], steps["box_cy"], steps["true_cx"], steps["true_cy"], steps["in_view"])
             if seen == 1.0 and math.isfinite(tx)]
     assert len(gaps) > 100 and sorted(gaps)[len(gaps) // 2] < 0.03, sorted(gaps)[len(gaps) // 2]
+    # ... and the action flown on each step: normalised, and the PID turns towards an off-centre box
+    for name in ("act_forward", "act_lateral", "act_vertical", "act_yaw"):
+        assert len(steps[name]) == len(steps["step"]) and all(-1.0 <= v <= 1.0 for v in steps[name]), name
+    turns = [(yaw, bx) for yaw, bx, seen in zip(steps["act_yaw"], steps["box_cx"], steps["in_view"])
+             if seen == 1.0 and abs(bx - 0.5) > 0.05]
+    assert turns and all(yaw * (bx - 0.5) > 0 for yaw, bx in turns)
     assert main(["eval", "--connect", "udpin:127.0.0.1:1", *common, "--workers", "2"]) == 2
     # --only re-flies one episode of the seed, bit for bit as it flew among the others.
     only = tmp_path / "only.json"

@@ -1,0 +1,53 @@
+"""The PID's search for any policy: while the box is lost, fly ``agent.pid.PidPolicy``'s search.
+
+Every loss of the shipped policy in tracker mode is a close pass, and the PID, the policy's own
+teacher, keeps the intruder through more of them (endurance, ``--seed 1001``..``1003``: the PID
+lost one seed of four, the policy three). The step logs show where the two differ: once the box has
+left the image (e.g. by the top, the intruder climbing past 3-4 m away) the PID holds its heading
+and climbs after it (``PidGains.hold_heading_on_vertical_exit``, ``search_vertical``) or turns
+towards the side it left by; the policy, which met few such states in training, turns away.
+
+``PidSearch`` wraps a policy (``reset()``, ``act(stack)``): while the newest step of the stack has
+a box the wrapped policy acts; on a step without one, the PID's action is flown. The PID sees every
+step (its last side, last forward command and PID states follow the chase), so its search starts
+from what the chase was doing. The policy is unchanged: a run-time option (``--search pid``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from agent.observation import STEP_SIZE, decode_box
+from agent.pid import PidGains, PidPolicy
+
+SEARCH_CHOICES = ("policy", "pid")
+
+
+class PidSearch:
+    """``policy`` while the intruder is in view, the PID while it is lost."""
+
+    def __init__(self, policy: Any, gains: PidGains | None = None) -> None:
+        self.policy = policy
+        self.pid = PidPolicy(gains)
+        self.search_steps = 0  # steps the PID's search was flown (this episode)
+
+    def __getattr__(self, name: str) -> Any:
+        # the wrapped policy's other attributes: a DDPG's metadata (action scale) and agent (value error)
+        if name == "policy":
+            raise AttributeError(name)
+        return getattr(self.policy, name)
+
+    def reset(self) -> None:
+        self.policy.reset()
+        self.pid.reset()
+        self.search_steps = 0
+
+    def act(self, obs_stack: np.ndarray) -> np.ndarray:
+        searching = self.pid.act(obs_stack)  # every step: the PID's memory follows the chase
+        newest = np.asarray(obs_stack, dtype=np.float32).reshape(-1, STEP_SIZE)[-1]
+        if decode_box(newest) is not None:
+            return np.asarray(self.policy.act(obs_stack), dtype=np.float32)
+        self.search_steps += 1
+        return np.asarray(searching, dtype=np.float32)

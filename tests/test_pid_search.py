@@ -1,0 +1,100 @@
+"""--search pid: the wrapped policy flies while the box is in view, the PID's search while it is lost."""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+import pytest
+
+from agent.action import ActionScale
+from agent.config import add_search_argument
+from agent.observation import encode_step
+from agent.pid import PidGains, PidPolicy
+from agent.pid_search import PidSearch
+from agent.policy import DDPGPolicy, load_policy
+
+
+def _stack(boxes: list[tuple[float, float, float, float] | None], yaws: list[float] | None = None) -> np.ndarray:
+    yaws = yaws or [0.0] * len(boxes)
+    return np.stack([encode_step(b, (0.0, 0.0, 0.0), y, ActionScale()) for b, y in zip(boxes, yaws)])
+
+
+CENTRED = (0.45, 0.45, 0.55, 0.55)
+AT_TOP = (0.45, 0.0, 0.55, 0.06)  # leaving by the top edge
+AT_RIGHT = (0.93, 0.45, 1.0, 0.55)
+
+
+class _Constant:
+    def __init__(self, action: tuple[float, float, float, float]) -> None:
+        self.action = np.array(action, np.float32)
+        self.calls = 0
+        self.resets = 0
+        self.metadata = {"note": "passed through"}
+
+    def reset(self) -> None:
+        self.resets += 1
+
+    def act(self, obs_stack: np.ndarray) -> np.ndarray:
+        self.calls += 1
+        return self.action
+
+
+def test_the_policy_flies_while_the_box_is_in_view() -> None:
+    inner = _Constant((0.3, -0.1, 0.2, 0.4))
+    wrapped = PidSearch(inner)
+    action = wrapped.act(_stack([CENTRED] * 5))
+    assert action.tolist() == pytest.approx([0.3, -0.1, 0.2, 0.4])
+    assert inner.calls == 1 and wrapped.search_steps == 0
+    assert wrapped.metadata == {"note": "passed through"}  # attributes of the wrapped policy
+
+
+def test_a_box_lost_by_the_top_holds_the_heading_and_climbs() -> None:
+    inner = _Constant((0.3, -0.1, 0.9, 0.9))  # would dive and turn: not flown while lost
+    wrapped = PidSearch(inner)
+    stack = _stack([CENTRED, CENTRED, CENTRED, AT_TOP, None])
+    action = wrapped.act(stack)
+    assert inner.calls == 0 and wrapped.search_steps == 1
+    assert action[3] == pytest.approx(0.0)  # heading held: the bearing was right
+    assert action[2] == pytest.approx(-PidGains().search_vertical)  # up (the vertical action is +down)
+    # the same as the PID itself on that stack
+    assert action.tolist() == pytest.approx(PidPolicy().act(stack).tolist())
+
+
+def test_a_box_lost_by_a_side_turns_towards_that_side() -> None:
+    wrapped = PidSearch(_Constant((0.0, 0.0, 0.0, -1.0)))  # the policy would turn left
+    action = wrapped.act(_stack([CENTRED, CENTRED, CENTRED, AT_RIGHT, None]))
+    assert action[3] > 0.5  # right (clockwise)
+
+
+def test_the_pid_follows_the_chase_while_the_policy_flies() -> None:
+    """The PID sees every step, so a loss after a long chase starts from the side last seen, even
+    when the box has left the stack."""
+    wrapped = PidSearch(_Constant((0.0, 0.0, 0.0, 0.0)))
+    left = (0.0, 0.45, 0.08, 0.55)
+    for _ in range(3):
+        wrapped.act(_stack([left] * 5))
+    action = wrapped.act(_stack([None] * 5))  # nothing in the stack, no turn flown
+    assert action[3] < -0.5  # left, where the box was last seen
+    wrapped.reset()
+    assert wrapped.search_steps == 0 and wrapped.policy.resets == 1
+    assert wrapped.act(_stack([None] * 5))[3] > 0.5  # after a reset: clockwise, the PID's default
+
+
+def test_load_policy_wraps_only_when_asked(tmp_path) -> None:  # noqa: ANN001 - pytest fixture
+    assert isinstance(load_policy("pid", search="pid"), PidPolicy)  # the PID searches as it is
+    shipped = load_policy("shipped", search="pid")
+    assert isinstance(shipped, PidSearch) and isinstance(shipped.policy, DDPGPolicy)
+    assert "action_scale" in shipped.metadata  # the checkpoint's metadata reaches eval / fly
+    assert isinstance(load_policy("shipped"), DDPGPolicy)
+    with pytest.raises(ValueError, match="search must be one of"):
+        load_policy("pid", search="sweep")
+
+
+def test_the_search_option_parses() -> None:
+    parser = argparse.ArgumentParser()
+    add_search_argument(parser)
+    assert parser.parse_args([]).search == "policy"
+    assert parser.parse_args(["--search", "pid"]).search == "pid"
+    with pytest.raises(SystemExit):
+        parser.parse_args(["--search", "spiral"])
