@@ -77,6 +77,17 @@ class PidGains:
     search_vertical: float = 0.5  # normalised climb/descent towards where the box left (top/bottom)
     search_vertical_decay: float = 0.8  # later: this fraction of the vertical speed (it dies away)
     hold_heading_on_vertical_exit: bool = True  # box left by the top/bottom: climb/descend first, turn later
+    # ... and for this many steps after the loss, not only while the box is in the 5-step stack:
+    # hold the heading and climb / descend at search_vertical towards that edge (0: the stack only,
+    # so the search stays a function of the observation). Uses the PID's memory, so a network cloned
+    # from it cannot learn it; meant for --search pid (agent/pid_search.py).
+    vertical_exit_hold_steps: int = 0
+    # Once a search is under way (the PID searched on the step before), keep its direction rather
+    # than re-read it from the heading change: the command reversing makes that change small and of
+    # either sign, and re-reading it each step flipped the turn every step or two, so the chaser
+    # hardly turned (seen in an endurance run, seed 1003: 22 flips in the last 45 steps before the
+    # loss). Off: the search is a function of the stack alone, as the policies were cloned from.
+    search_keep_direction: bool = False
     lost_forward: float = 0.5  # while lost, keep this fraction of the last forward command (>= 0 only)
     integral_limit: float = 0.5  # |ki * integral| bound, action units
     dt: float = 0.1  # control period (s) for the I and D terms
@@ -120,6 +131,8 @@ class PidPolicy:
         self._reset_pids()
         self.last_direction = 1.0
         self.last_forward = 0.0
+        self.lost_steps = 0  # consecutive steps without a box
+        self.vertical_exit = 0.0  # -1 / +1: this loss left by the top / bottom edge (0: by a side, or unknown)
 
     def _reset_pids(self) -> None:
         for pid in (self._yaw, self._vertical, self._forward):
@@ -145,6 +158,8 @@ class PidPolicy:
         ``chase train --demo-episodes``)."""
         if errors is not None:
             return math.copysign(1.0, errors[0]) if errors[0] != 0.0 else self.last_direction
+        if self.gains.search_keep_direction and self.lost_steps > 1:
+            return self.last_direction
         turn = self._heading_turn(rows)
         return math.copysign(1.0, turn) if abs(turn) > 1e-3 else self.last_direction
 
@@ -188,13 +203,20 @@ class PidPolicy:
         box = decode_box(rows[-1])
         if box is None:
             self._reset_pids()
+            self.lost_steps += 1
             exit_errors = self._newest_old_box(rows)  # where the box was last seen, if still in the stack
+            if self.lost_steps == 1:
+                self.vertical_exit = math.copysign(1.0, exit_errors[1]) if self._left_vertically(exit_errors) else 0.0
             self.last_direction = self._search_direction(rows, exit_errors)
             forward = g.lost_forward * max(self.last_forward, 0.0)
             vertical = self._search_vertical(rows, exit_errors)
             held = g.hold_heading_on_vertical_exit and self._left_vertically(exit_errors)
+            if (g.hold_heading_on_vertical_exit and self.vertical_exit and exit_errors is None
+                    and self.lost_steps <= g.vertical_exit_hold_steps):
+                held, vertical = True, self.vertical_exit * g.search_vertical
             yaw = 0.0 if held else self._search_yaw(rows, exit_errors)
             return np.array([forward, 0.0, vertical, yaw * self.last_direction], dtype=np.float32)
+        self.lost_steps = 0
 
         cx, cy = box_centre(box)
         e_x, e_y = 2.0 * (cx - 0.5), 2.0 * (cy - 0.5)

@@ -132,6 +132,55 @@ def test_left_by_the_top_or_bottom_climbs_or_descends_before_it_turns():
     assert abs(legacy[3]) == pytest.approx(1.0)
 
 
+def _fly_a_loss(gains, exit_box, lost_steps):
+    """The PID stepped through a chase (box at ``exit_box``) and then ``lost_steps`` steps without a
+    box, as in a run: its actions on the lost steps."""
+    pid, stacker = PidPolicy(gains), ObservationStacker()
+    stack = stacker.reset(encode_step(exit_box, (0.0, 0.0, 0.0), 0.0, SCALE))
+    pid.act(stack)
+    actions = []
+    for _ in range(lost_steps):
+        stack = stacker.push(encode_step(None, (0.0, 0.0, 0.0), 0.0, SCALE))
+        actions.append(pid.act(stack))
+    return np.array(actions)
+
+
+def test_a_vertical_exit_can_be_held_past_the_stack():
+    """vertical_exit_hold_steps: after a loss by the top, keep the heading and climb for that many
+    steps (the intruder passing above re-enters from the top); then turn; a side exit turns at once."""
+    g = PidGains(vertical_exit_hold_steps=12)
+    top = _fly_a_loss(g, square(0.5, 0.04), 15)
+    assert np.all(top[:12, 3] == 0.0) and np.allclose(top[:12, 2], -g.search_vertical)
+    assert np.allclose(np.abs(top[12:, 3]), 1.0)  # then the usual search
+    plain = _fly_a_loss(PidGains(), square(0.5, 0.04), 15)  # default: while the box is in the 5-step stack
+    assert np.all(plain[:4, 3] == 0.0) and np.allclose(np.abs(plain[4:, 3]), 1.0)
+    bottom = _fly_a_loss(g, square(0.5, 0.96), 8)
+    assert np.allclose(bottom[:, 2], g.search_vertical) and np.all(bottom[:, 3] == 0.0)
+    side = _fly_a_loss(g, square(0.96, 0.5), 8)
+    assert np.allclose(side[:, 3], 1.0)
+    off = _fly_a_loss(PidGains(vertical_exit_hold_steps=12, hold_heading_on_vertical_exit=False),
+                      square(0.5, 0.04), 8)
+    assert np.allclose(np.abs(off[:, 3]), 1.0)
+
+
+def test_a_search_under_way_can_keep_its_direction_through_a_wobble_of_the_heading():
+    """search_keep_direction: the heading's change over one step, read while the turn reverses, is
+    small and of either sign; re-read every step it flipped the search back and forth."""
+    def searches(gains):
+        pid, stacker = PidPolicy(gains), ObservationStacker()
+        pid.act(stacker.reset(encode_step(square(0.97, 0.5), (0.0, 0.0, 0.0), 0.0, SCALE)))  # left by the right
+        yaw, yaws = 0.0, []
+        for k in range(10):
+            yaw += -0.004 if k % 2 else 0.003  # a wobble, not a turn (units of pi per step)
+            yaws.append(pid.act(stacker.push(encode_step(None, (0.0, 0.0, 0.0), yaw, SCALE)))[3])
+        return np.array(yaws)
+
+    kept = searches(PidGains(search_keep_direction=True))
+    assert np.allclose(kept, 1.0)  # right, where the box left, throughout
+    reread = searches(PidGains())  # default: read from the stack each step once the box has left it
+    assert np.allclose(reread[:4], 1.0) and np.any(reread[4:] < 0)
+
+
 def test_search_turns_at_once_after_a_side_exit_and_holds_a_box_lost_mid_image():
     """Lost mid-image (behind a crown, or missed), a full-rate turn swept the camera off the intruder."""
     g = GRADED
