@@ -82,6 +82,11 @@ class PidGains:
     # so the search stays a function of the observation). Uses the PID's memory, so a network cloned
     # from it cannot learn it; meant for --search pid (agent/pid_search.py).
     vertical_exit_hold_steps: int = 0
+    # ... only when the box was narrower than this (image fractions) as it left: a far intruder that
+    # leaves by the top is above the same bearing, a near one is passing the chaser (endurance seed
+    # 1001: held 15 steps after a 0.55-wide box left by the bottom at 0.6 m, the chaser descended
+    # while the intruder went over it)
+    vertical_exit_hold_max_width: float = 0.15
     # Once a search is under way (the PID searched on the step before), keep its direction rather
     # than re-read it from the heading change: the command reversing makes that change small and of
     # either sign, and re-reading it each step flipped the turn every step or two, so the chaser
@@ -183,6 +188,16 @@ class PidPolicy:
         flown = abs(self._heading_turn(rows)) * 180.0 / (g.dt * g.search_full_rate_dps)  # normalised yaw rate
         return float(np.clip(flown + g.search_ramp, g.search_min_yaw, g.search_yaw))
 
+    def _far_vertical_exit(self, rows: np.ndarray, errors: tuple[float, float, float] | None) -> float:
+        """-1 / +1: the box that just left was narrower than ``vertical_exit_hold_max_width`` and
+        left by the top / bottom; else 0."""
+        if not self._left_vertically(errors):
+            return 0.0
+        old = decode_box(rows[-2])
+        if old is None or old[2] - old[0] >= self.gains.vertical_exit_hold_max_width:
+            return 0.0
+        return math.copysign(1.0, errors[1])
+
     @staticmethod
     def _left_vertically(errors: tuple[float, float, float] | None) -> bool:
         """The newest box in the stack was near the top / bottom edge, and nearer it than a side."""
@@ -206,7 +221,7 @@ class PidPolicy:
             self.lost_steps += 1
             exit_errors = self._newest_old_box(rows)  # where the box was last seen, if still in the stack
             if self.lost_steps == 1:
-                self.vertical_exit = math.copysign(1.0, exit_errors[1]) if self._left_vertically(exit_errors) else 0.0
+                self.vertical_exit = self._far_vertical_exit(rows, exit_errors)
             self.last_direction = self._search_direction(rows, exit_errors)
             forward = g.lost_forward * max(self.last_forward, 0.0)
             vertical = self._search_vertical(rows, exit_errors)

@@ -8,9 +8,13 @@ and climbs after it (``PidGains.hold_heading_on_vertical_exit``, ``search_vertic
 towards the side it left by; the policy, which met few such states in training, turns away.
 
 ``PidSearch`` wraps a policy (``reset()``, ``act(stack)``): while the newest step of the stack has
-a box the wrapped policy acts; on a step without one, the PID's action is flown. The PID sees every
-step (its last side, last forward command and PID states follow the chase), so its search starts
-from what the chase was doing. The policy is unchanged: a run-time option (``--search pid``).
+a box the wrapped policy acts; on a step without one, the PID's action is flown if the intruder
+left the view (the newest box still in the stack reached within ``exit_margin`` of an image edge)
+or the box has been gone for the whole stack. A box lost mid-image (the detector missed a frame, a
+crown hid the intruder) is left to the policy: the PID's search would turn away at once. The PID
+sees every step (its last side, last forward command and PID states follow the chase), so its
+search starts from what the chase was doing. The policy is unchanged: a run-time option
+(``--search pid``).
 """
 
 from __future__ import annotations
@@ -23,14 +27,16 @@ from agent.observation import STEP_SIZE, decode_box
 from agent.pid import PidGains, PidPolicy
 
 SEARCH_CHOICES = ("policy", "pid")
+EXIT_MARGIN = 0.1  # a box whose edge came this near an image border (image fractions) left the view
 
 
 class PidSearch:
     """``policy`` while the intruder is in view, the PID while it is lost."""
 
-    def __init__(self, policy: Any, gains: PidGains | None = None) -> None:
+    def __init__(self, policy: Any, gains: PidGains | None = None, exit_margin: float = EXIT_MARGIN) -> None:
         self.policy = policy
         self.pid = PidPolicy(gains)
+        self.exit_margin = exit_margin
         self.search_steps = 0  # steps the PID's search was flown (this episode)
 
     def __getattr__(self, name: str) -> Any:
@@ -46,8 +52,17 @@ class PidSearch:
 
     def act(self, obs_stack: np.ndarray) -> np.ndarray:
         searching = self.pid.act(obs_stack)  # every step: the PID's memory follows the chase
-        newest = np.asarray(obs_stack, dtype=np.float32).reshape(-1, STEP_SIZE)[-1]
-        if decode_box(newest) is not None:
+        if not self._left_the_view(np.asarray(obs_stack, dtype=np.float32).reshape(-1, STEP_SIZE)):
             return np.asarray(self.policy.act(obs_stack), dtype=np.float32)
         self.search_steps += 1
         return np.asarray(searching, dtype=np.float32)
+
+    def _left_the_view(self, rows: np.ndarray) -> bool:
+        """No box now, and the newest one in the stack was at an image edge (or there is none)."""
+        if decode_box(rows[-1]) is not None:
+            return False
+        for row in rows[-2::-1]:
+            box = decode_box(row)
+            if box is not None:
+                return min(box[0], box[1], 1.0 - box[2], 1.0 - box[3]) < self.exit_margin
+        return True

@@ -158,6 +158,8 @@ def test_a_vertical_exit_can_be_held_past_the_stack():
     assert np.allclose(bottom[:, 2], g.search_vertical) and np.all(bottom[:, 3] == 0.0)
     side = _fly_a_loss(g, square(0.96, 0.5), 8)
     assert np.allclose(side[:, 3], 1.0)
+    near = _fly_a_loss(g, square(0.5, 0.85, side=0.3), 8)  # a near intruder passing by: the usual search
+    assert np.allclose(np.abs(near[4:, 3]), 1.0)
     off = _fly_a_loss(PidGains(vertical_exit_hold_steps=12, hold_heading_on_vertical_exit=False),
                       square(0.5, 0.04), 8)
     assert np.allclose(np.abs(off[:, 3]), 1.0)

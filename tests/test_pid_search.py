@@ -98,3 +98,14 @@ def test_the_search_option_parses() -> None:
     assert parser.parse_args(["--search", "pid"]).search == "pid"
     with pytest.raises(SystemExit):
         parser.parse_args(["--search", "spiral"])
+
+
+def test_a_box_lost_mid_image_is_left_to_the_policy_until_it_has_left_the_stack() -> None:
+    """A detector miss or a crown in front: the intruder is still where the box was, and the PID's
+    search would turn away from it; once no box is left in the stack, the PID searches."""
+    inner = _Constant((0.2, 0.0, 0.0, 0.05))
+    wrapped = PidSearch(inner)
+    missed = wrapped.act(_stack([CENTRED, CENTRED, CENTRED, CENTRED, None]))
+    assert missed.tolist() == pytest.approx([0.2, 0.0, 0.0, 0.05]) and wrapped.search_steps == 0
+    gone = wrapped.act(_stack([None] * 5))
+    assert wrapped.search_steps == 1 and abs(gone[3]) > 0.5
