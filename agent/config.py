@@ -96,9 +96,10 @@ def add_aim_offset_argument(parser: argparse.ArgumentParser | argparse._Argument
 def add_search_argument(parser: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
     """``--search policy|pid``: who flies while the box is lost (``agent.pid_search``)."""
     parser.add_argument("--search", choices=("policy", "pid"), default="policy",
-                        help="who flies while the intruder's box is lost: the policy itself (default), or the PID's "
-                             "search (hold the heading and climb / descend after a box that left by the top / "
-                             "bottom, else turn towards the side it left by; agent.pid_search)")
+                        help="who flies once the intruder has left the view: the policy itself (default), or the "
+                             "PID's search (hold the heading and climb / descend after a far box that left by the "
+                             "top / bottom, else turn towards the side it left by, and keep turning that way; "
+                             "--pid-gain tunes it; agent.pid_search)")
 
 
 aim_offset_arg = bounded_float("aim offset", 0.0, 0.5, high_open=True, unit="image heights")
@@ -136,6 +137,18 @@ def approach_brake_from_args(args: argparse.Namespace) -> "ApproachBrakeConfig |
 
     gain = float(getattr(args, "approach_brake", 0.0) or 0.0)
     return ApproachBrakeConfig(gain=gain, dt=getattr(args, "control_period", 0.1)) if gain > 0 else None
+
+
+def search_gains_from_args(args: argparse.Namespace) -> "PidGains | None":
+    """``--search pid``: the searching PID's gains (``agent.pid_search.SEARCH_MEMORY`` over the PID's
+    defaults, then ``--pid-gain``); None for ``--search policy`` (or absent)."""
+    from agent.pid import PidGains
+    from agent.pid_search import SEARCH_MEMORY
+
+    if getattr(args, "search", "policy") != "pid":
+        return None
+    return apply_settings(PidGains, getattr(args, "pid_gain", ()), dt=getattr(args, "control_period", 0.1),
+                          **SEARCH_MEMORY)
 
 
 def pid_gains_from_args(args: argparse.Namespace) -> "PidGains":

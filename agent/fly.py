@@ -139,13 +139,14 @@ def _scale(args: argparse.Namespace, policy: Any) -> ActionScale:
 
 
 def run(args: argparse.Namespace) -> int:
-    from agent.config import aim_offset_from_args, approach_brake_from_args, pid_gains_from_args, warn_on_camera_pitch
+    from agent.config import (aim_offset_from_args, approach_brake_from_args, pid_gains_from_args,
+                              search_gains_from_args, warn_on_camera_pitch)
     from agent.policy import PolicyNotFound, load_policy
 
     try:
         policy = load_policy(args.policy, pid_gains=pid_gains_from_args(args), torch_threads=1,
                              approach_brake=approach_brake_from_args(args), aim_offset=aim_offset_from_args(args),
-                             search=args.search)
+                             search_gains=search_gains_from_args(args))
     except (PolicyNotFound, ValueError) as exc:
         log.error("refusing to fly: %s", exc)
         return EXIT_REFUSED

@@ -26,7 +26,13 @@ import numpy as np
 from agent.observation import STEP_SIZE, decode_box
 from agent.pid import PidGains, PidPolicy
 
-SEARCH_CHOICES = ("policy", "pid")
+# The searching PID's settings for --search pid, over the PID's defaults (``--pid-gain`` still wins):
+# its memory, which a policy cloned from the PID cannot have (agent/pid.py, PidGains). Measured
+# 2026-12-21, tracker mode, endurance (missions/paper_endurance.yaml): the plain PID search lost seed
+# 1001 at step 2 820 (it turned away 0.5 s after the intruder climbed out of the top at 5 m, when it
+# was about to come back into view; held 15 steps it did) and seed 1003 at 20 745 (its turn flipped
+# 22 times in the last 45 steps; kept, none).
+SEARCH_MEMORY = {"vertical_exit_hold_steps": 15, "search_keep_direction": True}
 EXIT_MARGIN = 0.1  # a box whose edge came this near an image border (image fractions) left the view
 
 

@@ -58,15 +58,12 @@ class PolicyNotFound(FileNotFoundError):
 
 
 def load_policy(spec: str, *, pid_gains: PidGains | None = None, torch_threads: int | None = None,
-                approach_brake: Any = None, aim_offset: Any = None, search: str = "policy") -> Policy:
+                approach_brake: Any = None, aim_offset: Any = None, search_gains: PidGains | None = None) -> Policy:
     """The policy ``spec`` names; with ``aim_offset`` (an ``AimOffsetConfig``) wrapped in
     ``agent.aim_offset.AimOffset``, then with ``approach_brake`` (an ``ApproachBrakeConfig``) in
-    ``agent.approach_brake.ApproachBrake`` (which reads the boxes as they are), then, with ``search``
-    "pid", in ``agent.pid_search.PidSearch`` (the PID, at ``pid_gains``, flies while the box is lost)."""
-    from agent.pid_search import SEARCH_CHOICES
-
-    if search not in SEARCH_CHOICES:
-        raise ValueError(f"search must be one of {SEARCH_CHOICES}, got {search!r}")
+    ``agent.approach_brake.ApproachBrake`` (which reads the boxes as they are), then, with
+    ``search_gains``, in ``agent.pid_search.PidSearch`` (a PID at those gains searches once the box
+    has left the view; ``--search pid``, ``agent.config.search_gains_from_args``)."""
     policy = _load_policy(spec, pid_gains=pid_gains, torch_threads=torch_threads)
     if aim_offset is not None:
         from agent.aim_offset import AimOffset
@@ -76,10 +73,10 @@ def load_policy(spec: str, *, pid_gains: PidGains | None = None, torch_threads: 
         from agent.approach_brake import ApproachBrake
 
         policy = ApproachBrake(policy, approach_brake)
-    if search == "pid" and spec != "pid":  # the PID searches as it is anyway
+    if search_gains is not None and spec != "pid":  # the PID searches as it is anyway
         from agent.pid_search import PidSearch
 
-        policy = PidSearch(policy, pid_gains)
+        policy = PidSearch(policy, search_gains)
     return policy
 
 

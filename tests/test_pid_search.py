@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from agent.action import ActionScale
-from agent.config import add_search_argument
+from agent.config import add_pid_gain_argument, add_search_argument, search_gains_from_args
 from agent.observation import encode_step
 from agent.pid import PidGains, PidPolicy
-from agent.pid_search import PidSearch
+from agent.pid_search import SEARCH_MEMORY, PidSearch
 from agent.policy import DDPGPolicy, load_policy
 
 
@@ -81,14 +81,27 @@ def test_the_pid_follows_the_chase_while_the_policy_flies() -> None:
     assert wrapped.act(_stack([None] * 5))[3] > 0.5  # after a reset: clockwise, the PID's default
 
 
-def test_load_policy_wraps_only_when_asked(tmp_path) -> None:  # noqa: ANN001 - pytest fixture
-    assert isinstance(load_policy("pid", search="pid"), PidPolicy)  # the PID searches as it is
-    shipped = load_policy("shipped", search="pid")
+def test_load_policy_wraps_only_when_asked() -> None:
+    gains = PidGains()
+    assert isinstance(load_policy("pid", search_gains=gains), PidPolicy)  # the PID searches as it is
+    shipped = load_policy("shipped", search_gains=gains)
     assert isinstance(shipped, PidSearch) and isinstance(shipped.policy, DDPGPolicy)
     assert "action_scale" in shipped.metadata  # the checkpoint's metadata reaches eval / fly
     assert isinstance(load_policy("shipped"), DDPGPolicy)
-    with pytest.raises(ValueError, match="search must be one of"):
-        load_policy("pid", search="sweep")
+
+
+def test_the_search_gains_are_the_memory_over_the_pid_defaults_and_pid_gain_wins() -> None:
+    parser = argparse.ArgumentParser()
+    add_search_argument(parser)
+    add_pid_gain_argument(parser)
+    parser.add_argument("--control-period", type=float, default=0.1)
+    assert search_gains_from_args(parser.parse_args([])) is None
+    gains = search_gains_from_args(parser.parse_args(["--search", "pid", "--control-period", "0.05"]))
+    assert gains == PidGains(dt=0.05, **SEARCH_MEMORY)
+    assert gains.vertical_exit_hold_steps > 0 and gains.search_keep_direction
+    tuned = search_gains_from_args(parser.parse_args(["--search", "pid", "--pid-gain", "vertical_exit_hold_steps=0",
+                                                      "--pid-gain", "search_yaw=0.8"]))
+    assert tuned.vertical_exit_hold_steps == 0 and tuned.search_yaw == 0.8 and tuned.search_keep_direction
 
 
 def test_the_search_option_parses() -> None:

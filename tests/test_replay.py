@@ -411,7 +411,7 @@ def test_the_policy_options_reach_the_policy_and_a_tilt_it_was_trained_with_is_n
     searching, _ = load_replay_policy(ReplayConfig(policy="shipped", search="pid", control_period_s=0.05,
                                                    pid_gains=(("search_yaw", 0.8),)))
     assert isinstance(searching, PidSearch) and searching.pid.gains.search_yaw == 0.8
-    assert searching.pid.gains.dt == 0.05
+    assert searching.pid.gains.dt == 0.05 and searching.pid.gains.search_keep_direction  # SEARCH_MEMORY
     from chase.replay import add_arguments, config_from_args
 
     parser = argparse.ArgumentParser()
