@@ -87,6 +87,10 @@ class PidGains:
     # 1001: held 15 steps after a 0.55-wide box left by the bottom at 0.6 m, the chaser descended
     # while the intruder went over it)
     vertical_exit_hold_max_width: float = 0.15
+    # ... and only when it was not closing in: its width as it left at most (1 + this) x the oldest
+    # box's in the stack (seed 1003: a 0.13-wide box growing 23 % in 0.4 s, 2.8 m away and closing
+    # at 3 m/s, left by the bottom; the hold descended while it passed under the chaser and behind)
+    vertical_exit_hold_max_growth: float = 0.1
     # Once a search is under way (the PID searched on the step before), keep its direction rather
     # than re-read it from the heading change: the command reversing makes that change small and of
     # either sign, and re-reading it each step flipped the turn every step or two, so the chaser
@@ -189,13 +193,18 @@ class PidPolicy:
         return float(np.clip(flown + g.search_ramp, g.search_min_yaw, g.search_yaw))
 
     def _far_vertical_exit(self, rows: np.ndarray, errors: tuple[float, float, float] | None) -> float:
-        """-1 / +1: the box that just left was narrower than ``vertical_exit_hold_max_width`` and
-        left by the top / bottom; else 0."""
+        """-1 / +1: the box that just left by the top / bottom was narrower than
+        ``vertical_exit_hold_max_width`` and not growing (a far intruder climbing or diving away);
+        else 0."""
         if not self._left_vertically(errors):
             return 0.0
-        old = decode_box(rows[-2])
-        if old is None or old[2] - old[0] >= self.gains.vertical_exit_hold_max_width:
+        g = self.gains
+        last = decode_box(rows[-2])
+        if last is None or last[2] - last[0] >= g.vertical_exit_hold_max_width:
             return 0.0
+        oldest = next(box for box in map(decode_box, rows[:-1]) if box is not None)
+        if last[2] - last[0] > (1.0 + g.vertical_exit_hold_max_growth) * (oldest[2] - oldest[0]):
+            return 0.0  # closing in: it is passing the chaser, not escaping above / below it
         return math.copysign(1.0, errors[1])
 
     @staticmethod

@@ -1,11 +1,16 @@
 """The PID's search for any policy: while the box is lost, fly ``agent.pid.PidPolicy``'s search.
 
-Every loss of the shipped policy in tracker mode is a close pass, and the PID, the policy's own
-teacher, keeps the intruder through more of them (endurance, ``--seed 1001``..``1003``: the PID
-lost one seed of four, the policy three). The step logs show where the two differ: once the box has
-left the image (e.g. by the top, the intruder climbing past 3-4 m away) the PID holds its heading
-and climbs after it (``PidGains.hold_heading_on_vertical_exit``, ``search_vertical``) or turns
-towards the side it left by; the policy, which met few such states in training, turns away.
+Every loss of the shipped policy in tracker mode is a close pass: the intruder leaves the view
+near the chaser, and what follows is a search. The policy, a fine-tuned clone of the PID, met few
+such states in training; the PID's search is written out (``agent/pid.py``: turn towards the side
+the box left by, or hold the heading and climb / descend after one that left by the top / bottom).
+The step log of the policy's loss on endurance seed 1002 (the intruder passed 1.5 m away and left
+by the top left corner) shows it: its yaw command after the loss went -0.35, +0.46, -0.18 over 25
+steps, never a committed turn, where the PID turns left at full rate.
+Endurance (``missions/paper_endurance.yaml``, tracker mode, 2026-12-21): the shipped policy flew all
+30 000 steps on seed 1000 only (lost 1001 at step 2 820, 1002 at 2 811, 1003 at 12 850); with the
+PID searching for it, 1000 and 1002 all 30 000 and 1003 to 20 745, and with the search's memory
+(``SEARCH_MEMORY``) 1003 all 30 000 as well.
 
 ``PidSearch`` wraps a policy (``reset()``, ``act(stack)``): while the newest step of the stack has
 a box the wrapped policy acts; on a step without one, the PID's action is flown if the intruder

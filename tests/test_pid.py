@@ -145,6 +145,16 @@ def _fly_a_loss(gains, exit_box, lost_steps):
     return np.array(actions)
 
 
+def _fly_a_chase_and_loss(gains, boxes, lost_steps):
+    """As ``_fly_a_loss``, after a chase through ``boxes`` (one per step)."""
+    pid, stacker = PidPolicy(gains), ObservationStacker()
+    pid.act(stacker.reset(encode_step(boxes[0], (0.0, 0.0, 0.0), 0.0, SCALE)))
+    for box in boxes[1:]:
+        pid.act(stacker.push(encode_step(box, (0.0, 0.0, 0.0), 0.0, SCALE)))
+    return np.array([pid.act(stacker.push(encode_step(None, (0.0, 0.0, 0.0), 0.0, SCALE)))
+                     for _ in range(lost_steps)])
+
+
 def test_a_vertical_exit_can_be_held_past_the_stack():
     """vertical_exit_hold_steps: after a loss by the top, keep the heading and climb for that many
     steps (the intruder passing above re-enters from the top); then turn; a side exit turns at once."""
@@ -160,6 +170,10 @@ def test_a_vertical_exit_can_be_held_past_the_stack():
     assert np.allclose(side[:, 3], 1.0)
     near = _fly_a_loss(g, square(0.5, 0.85, side=0.3), 8)  # a near intruder passing by: the usual search
     assert np.allclose(np.abs(near[4:, 3]), 1.0)
+    closing = _fly_a_chase_and_loss(g, [square(0.5, 0.93, side=0.08 * 1.06 ** k) for k in range(5)], 8)
+    assert np.allclose(np.abs(closing[4:, 3]), 1.0)  # growing 26 % over the stack: passing, not escaping
+    receding = _fly_a_chase_and_loss(g, [square(0.5, 0.93, side=0.08 * 0.97 ** k) for k in range(5)], 8)
+    assert np.all(receding[:, 3] == 0.0)
     off = _fly_a_loss(PidGains(vertical_exit_hold_steps=12, hold_heading_on_vertical_exit=False),
                       square(0.5, 0.04), 8)
     assert np.allclose(np.abs(off[:, 3]), 1.0)
