@@ -208,7 +208,8 @@ def chase(vehicle: MavlinkVehicle, source: Any, policy: Any, scale: ActionScale,
     start = next_tick = time.monotonic()
     steps = seen = 0
     code = 0
-    log.info("chasing (policy %s, %s source, %.0f Hz)", args.policy, args.source, 1.0 / period)
+    log.info("chasing (policy %s, %s source, %.0f Hz%s)", args.policy, args.source, 1.0 / period,
+             ", the PID searching" if getattr(args, "search", "policy") == "pid" else "")
     try:
         while args.duration is None or time.monotonic() - start < args.duration:
             problem = vehicle.flight_problem()
@@ -232,6 +233,8 @@ def chase(vehicle: MavlinkVehicle, source: Any, policy: Any, scale: ActionScale,
         return EXIT_INTERRUPTED
     finally:
         log.info("%d steps, intruder in view %.0f %% of them", steps, 100.0 * seen / max(steps, 1))
+        if getattr(policy, "search_steps", None) is not None:
+            log.info("the PID searched on %d of them", policy.search_steps)
     if code == 0:
         _on_exit(vehicle, args.on_exit)
     source.detach(vehicle)

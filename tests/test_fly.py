@@ -87,3 +87,19 @@ def test_a_negative_or_non_finite_altitude_floor_is_refused_before_connecting(ca
             _fly(_free_port(), "--min-altitude", bad)
         assert exc.value.code == 2
         assert "--min-altitude" in capsys.readouterr().err
+
+
+def test_the_shipped_policy_flies_with_the_pid_searching(caplog) -> None:
+    port = _free_port()
+    fake = FakeCopter(port).start()
+    try:
+        with caplog.at_level(logging.INFO, logger="agent.fly"):
+            assert main(["fly", "--connect", f"udpin:127.0.0.1:{port}", "--policy", "shipped", "--search", "pid",
+                         "--heartbeat-timeout", "2", "--position-timeout", "1", "--arm-timeout", "1",
+                         "--duration", "0.5"]) == 0
+    finally:
+        fake.close()
+    text = caplog.text
+    assert "the PID searching" in text and "the PID searched on" in text
+    with pytest.raises(SystemExit):
+        main(["fly", "--connect", f"udpin:127.0.0.1:{port}", "--search", "sweep"])
