@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from agent.observation import STEP_SIZE, box_perimeter, decode_box
+from agent.policy_layer import PolicyLayer
 
 
 @dataclass(frozen=True)
@@ -68,21 +69,12 @@ def shifted_stack(obs_stack: np.ndarray, config: AimOffsetConfig) -> np.ndarray:
     return rows.reshape(np.shape(obs_stack))
 
 
-class AimOffset:
+class AimOffset(PolicyLayer):
     """``policy`` reading boxes moved down by ``config.offset``: it holds them above the centre."""
 
     def __init__(self, policy: Any, config: AimOffsetConfig | None = None) -> None:
-        self.policy = policy
+        super().__init__(policy)
         self.config = config or AimOffsetConfig()
-
-    def __getattr__(self, name: str) -> Any:
-        # the wrapped policy's other attributes: a DDPG's metadata (action scale) and agent (value error)
-        if name == "policy":
-            raise AttributeError(name)
-        return getattr(self.policy, name)
-
-    def reset(self) -> None:
-        self.policy.reset()
 
     def act(self, obs_stack: np.ndarray) -> np.ndarray:
         return self.policy.act(shifted_stack(obs_stack, self.config))

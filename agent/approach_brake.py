@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from agent.observation import STEP_SIZE, box_perimeter, decode_box
+from agent.policy_layer import PolicyLayer
 
 EDGE_MARGIN = 0.005  # a box this near an image edge may be cut by it: its size says nothing of range
 
@@ -61,22 +62,16 @@ def growth_rate(obs_stack: np.ndarray, dt: float) -> float | None:
     return float(np.polyfit(t, np.asarray(logs), 1)[0])
 
 
-class ApproachBrake:
+class ApproachBrake(PolicyLayer):
     """``policy`` with its forward command capped while the box grows faster than the deadband."""
 
     def __init__(self, policy: Any, config: ApproachBrakeConfig | None = None) -> None:
-        self.policy = policy
+        super().__init__(policy)
         self.config = config or ApproachBrakeConfig()
         self.brake_steps = 0  # steps the cap lowered the policy's forward command (this episode)
 
-    def __getattr__(self, name: str) -> Any:
-        # the wrapped policy's other attributes: a DDPG's metadata (action scale) and agent (value error)
-        if name == "policy":
-            raise AttributeError(name)
-        return getattr(self.policy, name)
-
     def reset(self) -> None:
-        self.policy.reset()
+        super().reset()
         self.brake_steps = 0
 
     def act(self, obs_stack: np.ndarray) -> np.ndarray:

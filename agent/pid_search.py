@@ -30,6 +30,7 @@ import numpy as np
 
 from agent.observation import STEP_SIZE, decode_box
 from agent.pid import PidGains, PidPolicy
+from agent.policy_layer import PolicyLayer
 
 # The searching PID's settings for --search pid, over the PID's defaults (``--pid-gain`` still wins):
 # its memory, which a policy cloned from the PID cannot have (agent/pid.py, PidGains). Measured
@@ -41,23 +42,17 @@ SEARCH_MEMORY = {"vertical_exit_hold_steps": 15, "search_keep_direction": True}
 EXIT_MARGIN = 0.1  # a box whose edge came this near an image border (image fractions) left the view
 
 
-class PidSearch:
-    """``policy`` while the intruder is in view, the PID while it is lost."""
+class PidSearch(PolicyLayer):
+    """``policy`` while the intruder is in view, the PID once it has left the view."""
 
     def __init__(self, policy: Any, gains: PidGains | None = None, exit_margin: float = EXIT_MARGIN) -> None:
-        self.policy = policy
+        super().__init__(policy)
         self.pid = PidPolicy(gains)
         self.exit_margin = exit_margin
         self.search_steps = 0  # steps the PID's search was flown (this episode)
 
-    def __getattr__(self, name: str) -> Any:
-        # the wrapped policy's other attributes: a DDPG's metadata (action scale) and agent (value error)
-        if name == "policy":
-            raise AttributeError(name)
-        return getattr(self.policy, name)
-
     def reset(self) -> None:
-        self.policy.reset()
+        super().reset()
         self.pid.reset()
         self.search_steps = 0
 
