@@ -94,7 +94,7 @@ def add_aim_offset_argument(parser: argparse.ArgumentParser | argparse._Argument
 
 
 def add_search_argument(parser: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
-    """``--search policy|pid``: who flies while the box is lost (``agent.pid_search``)."""
+    """``--search policy|pid``: who flies once the intruder has left the view (``agent.pid_search``)."""
     parser.add_argument("--search", choices=("policy", "pid"), default="policy",
                         help="who flies once the intruder has left the view: the policy itself (default), or the "
                              "PID's search (hold the heading and climb / descend after a far box that left by the "

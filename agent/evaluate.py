@@ -444,7 +444,7 @@ def run(args: argparse.Namespace) -> int:
     summary.update(policy=args.policy, seed=args.seed, source=args.source, control_period_s=args.control_period,
                    max_steps=steps, action_scale=asdict(cfg.action_scale), wall_s=wall,
                    steps_per_s=total_steps / wall if wall > 0 else None, endurance=endurance,
-                   workers=args.workers if parallel else 1)
+                   workers=args.workers if parallel else 1, search=getattr(args, "search", "policy"))
     if getattr(args, "only", None) and not endurance:
         summary["only"] = [i + 1 for i in indices]
     if endurance:

@@ -32,6 +32,7 @@ def test_two_episode_training_run_writes_logs_and_a_checkpoint_that_loads(tmp_pa
                  "--max-steps", "40", "--json", str(js), "--no-progress"]) == 0
     summary = json.loads(js.read_text())
     assert summary["episodes"] == 2 and summary["mean_distance_m"] is not None
+    assert summary["search"] == "policy"  # the run's options are in its summary
 
 
 def test_eval_on_two_workers_equals_the_serial_eval(tmp_path) -> None:
