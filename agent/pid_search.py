@@ -8,9 +8,8 @@ The step log of the policy's loss on endurance seed 1002 (the intruder passed 1.
 by the top left corner) shows it: its yaw command after the loss went -0.35, +0.46, -0.18 over 25
 steps, never a committed turn, where the PID turns left at full rate.
 Endurance (``missions/paper_endurance.yaml``, tracker mode, 2026-12-21): the shipped policy flew all
-30 000 steps on seed 1000 only (lost 1001 at step 2 820, 1002 at 2 811, 1003 at 12 850); with the
-PID searching for it, 1000 and 1002 all 30 000 and 1003 to 20 745, and with the search's memory
-(``SEARCH_MEMORY``) 1003 all 30 000 as well.
+30 000 steps on seed 1000 only of 1000-1005; with the PID searching for it (``SEARCH_MEMORY``
+on), all six (docs/policy.md, "The PID searching for the policy").
 
 ``PidSearch`` wraps a policy (``reset()``, ``act(stack)``): while the newest step of the stack has
 a box the wrapped policy acts; on a step without one, the PID's action is flown if the intruder
