@@ -1,4 +1,4 @@
-"""The PID's search for any policy: while the box is lost, fly ``agent.pid.PidPolicy``'s search.
+"""The PID's search for any policy: once the intruder has left the view, fly ``agent.pid.PidPolicy``.
 
 Every loss of the shipped policy in tracker mode is a close pass: the intruder leaves the view
 near the chaser, and what follows is a search. The policy, a fine-tuned clone of the PID, met few
@@ -7,6 +7,7 @@ the box left by, or hold the heading and climb / descend after one that left by 
 The step log of the policy's loss on endurance seed 1002 (the intruder passed 1.5 m away and left
 by the top left corner) shows it: its yaw command after the loss went -0.35, +0.46, -0.18 over 25
 steps, never a committed turn, where the PID turns left at full rate.
+
 Endurance (``missions/paper_endurance.yaml``, tracker mode, 2026-12-21): the shipped policy flew all
 30 000 steps on seed 1000 only of 1000-1005; with the PID searching for it (``SEARCH_MEMORY``
 on), all six (docs/policy.md, "The PID searching for the policy").
