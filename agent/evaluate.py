@@ -50,8 +50,8 @@ from agent.config import (add_aim_offset_argument, add_approach_brake_argument, 
                           aim_offset_from_args, approach_brake_from_args, detector_problem, env_config_from_args,
                           open_env, pid_gains_from_args, search_gains_from_args, warn_on_camera_pitch)
 from agent.env import EnvConfig
-from agent.logging_utils import (ENDURANCE_STEPS_CSV, EVAL_COLUMNS, EVAL_CSV, EVAL_STEPS_CSV, STEP_COLUMNS,
-                                 CsvLogger)
+from agent.logging_utils import (ACTION_COLUMNS, ENDURANCE_STEPS_CSV, EVAL_COLUMNS, EVAL_CSV, EVAL_STEPS_CSV,
+                                 STEP_COLUMNS, CsvLogger)
 
 log = logging.getLogger(__name__)
 
@@ -125,9 +125,6 @@ class EpisodeResult:
                 "tracked": self.tracked, "mean_distance_m": self.mean_distance_m,
                 "in_view_fraction": self.in_view_fraction, "collisions": self.collision_steps, "wall_s": wall_s,
                 "true_in_view_fraction": self.true_in_view_fraction, "tracked_truth": self.tracked_truth}
-
-
-ACTION_COLUMNS = ("act_forward", "act_lateral", "act_vertical", "act_yaw")
 
 
 def _box_columns(box: Any, true_centre: tuple[float, float] | None) -> dict[str, float | None]:

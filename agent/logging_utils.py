@@ -46,12 +46,13 @@ EVAL_COLUMNS = (
     "abs_value_error", "tracked", "mean_distance_m", "in_view_fraction", "collisions", "wall_s",
     "true_in_view_fraction", "tracked_truth",
 )
+ACTION_COLUMNS = ("act_forward", "act_lateral", "act_vertical", "act_yaw")  # the step log's action flown
 STEP_COLUMNS = (
     "episode", "step", "time_s",
     "chaser_n", "chaser_e", "chaser_d", "intruder_n", "intruder_e", "intruder_d",
     "in_view", "align", "track", "penalty", "reward", "distance_m", "true_in_view",
     "box_cx", "box_cy", "box_w", "true_cx", "true_cy",
-    "act_forward", "act_lateral", "act_vertical", "act_yaw",
+    *ACTION_COLUMNS,
 )
 
 

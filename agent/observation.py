@@ -90,6 +90,16 @@ def decode_box(step: np.ndarray) -> Box | None:
     return (x0, y0, x1, y1)
 
 
+def newest_earlier_box(rows: np.ndarray) -> Box | None:
+    """The newest box of a (history, STEP_SIZE) stack before its newest step (where a box that is
+    gone now was last seen), or None when none of them has one."""
+    for row in rows[-2::-1]:
+        box = decode_box(row)
+        if box is not None:
+            return box
+    return None
+
+
 def observation_bounds(history: int = HISTORY) -> tuple[np.ndarray, np.ndarray]:
     """(low, high) arrays of shape (history, 8) for a gymnasium Box space."""
     low = np.array([NO_BOX] * 4 + [-VELOCITY_CLIP] * 3 + [-1.0], dtype=np.float32)

@@ -45,7 +45,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from agent.observation import STEP_SIZE, box_centre, box_perimeter, decode_box
+from agent.observation import STEP_SIZE, box_centre, box_perimeter, decode_box, newest_earlier_box
 
 
 @dataclass(frozen=True)
@@ -151,13 +151,12 @@ class PidPolicy:
     def _newest_old_box(rows: np.ndarray) -> tuple[float, float, float] | None:
         """(e_x, e_y, side) of the newest box still in the stack before the newest step, or None;
         side is where its edge nearer a side border was, -1 (left border) .. +1 (right border)."""
-        for row in rows[-2::-1]:
-            old = decode_box(row)
-            if old is not None:
-                cx, cy = box_centre(old)
-                side = 2.0 * ((old[2] if cx >= 0.5 else old[0]) - 0.5)
-                return 2.0 * (cx - 0.5), 2.0 * (cy - 0.5), side
-        return None
+        old = newest_earlier_box(rows)
+        if old is None:
+            return None
+        cx, cy = box_centre(old)
+        side = 2.0 * ((old[2] if cx >= 0.5 else old[0]) - 0.5)
+        return 2.0 * (cx - 0.5), 2.0 * (cy - 0.5), side
 
     def _search_direction(self, rows: np.ndarray, errors: tuple[float, float, float] | None) -> float:
         """Which way to turn while lost, read from the observation stack where it can be: the side of

@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from agent.observation import STEP_SIZE, decode_box
+from agent.observation import STEP_SIZE, decode_box, newest_earlier_box
 from agent.pid import PidGains, PidPolicy
 from agent.policy_layer import PolicyLayer
 
@@ -67,8 +67,5 @@ class PidSearch(PolicyLayer):
         """No box now, and the newest one in the stack was at an image edge (or there is none)."""
         if decode_box(rows[-1]) is not None:
             return False
-        for row in rows[-2::-1]:
-            box = decode_box(row)
-            if box is not None:
-                return min(box[0], box[1], 1.0 - box[2], 1.0 - box[3]) < self.exit_margin
-        return True
+        box = newest_earlier_box(rows)
+        return box is None or min(box[0], box[1], 1.0 - box[2], 1.0 - box[3]) < self.exit_margin

@@ -15,6 +15,7 @@ from agent.observation import (
     box_perimeter,
     decode_box,
     encode_step,
+    newest_earlier_box,
     normalise_box,
     observation_bounds,
 )
@@ -206,3 +207,13 @@ def test_a_camera_tilted_up_sees_ahead_low_in_the_image():
     low = np.array([10.0, 0.0, 7.4])  # 36.5 deg down: in a level camera's view, not in one tilted 15 deg up
     assert in_camera_view(low, (0.0, 0.0, 0.0), radius_m=0.0)
     assert not in_camera_view(low, (0.0, 0.0, 0.0), radius_m=0.0, mount_pitch_rad=math.radians(15))
+
+
+def test_newest_earlier_box_is_where_a_box_gone_now_was_last_seen() -> None:
+    def stack(boxes):
+        return np.stack([encode_step(b, (0.0, 0.0, 0.0), 0.0, SCALE) for b in boxes])
+
+    a, b = (0.1, 0.1, 0.2, 0.2), (0.7, 0.4, 0.8, 0.5)
+    assert newest_earlier_box(stack([a, b, None, None, None])) == pytest.approx(b)
+    assert newest_earlier_box(stack([a, None, None, None, b])) == pytest.approx(a)  # the newest step is not looked at
+    assert newest_earlier_box(stack([None] * 4 + [a])) is None
