@@ -211,6 +211,8 @@ class VisionSource:
         threshold = getattr(detector, "score_threshold", None)
         if self.weak_threshold is None or threshold is None or self.weak_threshold >= threshold:
             return detector.detect(image), []
+        if hasattr(detector, "detect_split"):  # CnnDetector: thresholds per stage (agent.vision.refiner)
+            return detector.detect_split(image, self.weak_threshold, self.weak_candidates)
         count = int(getattr(detector, "max_detections", 1))
         candidates = detector.detect(image, score_threshold=self.weak_threshold,
                                      max_detections=count + self.weak_candidates)

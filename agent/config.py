@@ -168,6 +168,7 @@ def env_config_from_args(args: argparse.Namespace, url: str) -> EnvConfig:
         detector_weights=args.detector,
         detector_input=vision_detector_input(args),
         detector_threshold=args.detector_threshold,
+        detector_refiner=not getattr(args, "no_refiner", False),
         weak_threshold=weak_threshold_or_none(args.weak_threshold),
         box_filter=tuple(args.box_filter),
         jpg_quality=args.jpeg_quality,

@@ -60,6 +60,7 @@ class EnvConfig:
     detector_weights: str | None = None  # vision: None = the shipped detector
     detector_input: tuple[int, int] | None = None  # vision: detector input WxH (None: the model's, 320x240)
     detector_threshold: float | None = None  # vision: None = the model's tuned one (0.5 at a larger input)
+    detector_refiner: bool = True  # vision: the second stage detector.json names, if any (False: first stage alone)
     weak_threshold: float | None = WEAK_THRESHOLD  # vision: low threshold of the box filter's second association (None: off)
     box_filter: tuple[tuple[str, Any], ...] = ()  # vision: BoxFilterConfig fields overridden (--box-filter)
     roi_zoom: float = 0.0  # vision: zoom of a second detector pass around a small tracked box (0: none)
@@ -113,7 +114,8 @@ def make_source(cfg: EnvConfig, detector: Any = None) -> BoxSource:
     if detector is None:
         from agent.vision.cnn_detector import detector_pair
 
-        detector, near_detector = detector_pair(cfg.detector_weights, cfg.detector_input, cfg.detector_threshold)
+        detector, near_detector = detector_pair(cfg.detector_weights, cfg.detector_input, cfg.detector_threshold,
+                                                refiner=cfg.detector_refiner)
     from agent.vision.box_filter import BoxFilter
     from agent.vision_args import box_filter_config
 

@@ -442,6 +442,12 @@ def run(args: argparse.Namespace) -> int:
                    max_steps=steps, action_scale=asdict(cfg.action_scale), wall_s=wall,
                    steps_per_s=total_steps / wall if wall > 0 else None, endurance=endurance,
                    workers=args.workers if parallel else 1, search=getattr(args, "search", "policy"))
+    if args.source == "vision":
+        from agent.vision.cnn_detector import describe
+
+        summary.update(describe(cfg.detector_weights))
+        if not cfg.detector_refiner:
+            summary["refiner"] = None
     if getattr(args, "only", None) and not endurance:
         summary["only"] = [i + 1 for i in indices]
     if endurance:

@@ -172,7 +172,8 @@ def run(args: argparse.Namespace) -> int:
             try:
                 zoom = zoom_from_factor(args.roi_zoom)
                 ego = None if args.no_ego_motion else EgoMotionConfig(args.camera_hfov, args.camera_mount_pitch)
-                detector, near_detector = detector_pair(args.detector, args.detector_input, args.detector_threshold)
+                detector, near_detector = detector_pair(args.detector, args.detector_input, args.detector_threshold,
+                                                        refiner=not args.no_refiner)
             except (FileNotFoundError, ValueError) as exc:
                 log.error("refusing to fly with --source vision: %s", exc)
                 return EXIT_REFUSED

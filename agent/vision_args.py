@@ -28,6 +28,9 @@ def add_vision_arguments(group: argparse.ArgumentParser | argparse._ArgumentGrou
     group.add_argument("--detector-threshold", type=score_threshold_arg, default=None, metavar="T",
                        help="vision: the detector's score threshold (default: the model's tuned one at its own "
                             "input size, 0.5 at a larger input; see agent/vision/MODEL_CARD.md)")
+    group.add_argument("--no-refiner", action="store_true",
+                       help="vision: the detector's first stage alone, even where its detector.json names a "
+                            "second stage (agent/vision/refiner.py)")
     group.add_argument("--weak-threshold", type=weak_threshold_arg, default=DEFAULT_WEAK_THRESHOLD, metavar="T",
                        help="vision: boxes scoring between T and the detector's threshold steer the box filter's "
                             "track while it coasts, never renew or start one (after ByteTrack's second association; "

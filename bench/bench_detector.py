@@ -11,6 +11,7 @@ when the machine is shared (other jobs stretch the wall clock, not the thread's 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import logging
 import sys
@@ -48,9 +49,11 @@ def main() -> int:
     rng = np.random.default_rng(0)
     frames = [rng.integers(0, 256, (240, 320, 3), dtype=np.uint8) for _ in range(16)]
 
-    cv_det = CnnDetector(args.weights, backend="opencv")
-    th_det = CnnDetector(args.weights, backend="torch")
-    ort_det = CnnDetector(args.weights, backend="onnxruntime", threads=1)
+    # the first stage alone in these rows; the refiner (when detector.json names one) has its own
+    cv_det = CnnDetector(args.weights, backend="opencv", refiner=False)
+    th_det = CnnDetector(args.weights, backend="torch", refiner=False)
+    ort_det = CnnDetector(args.weights, backend="onnxruntime", threads=1, refiner=False)
+    pair = CnnDetector(args.weights, backend="onnxruntime", threads=1)
     ckpt = torch.load(args.weights.with_suffix(".pt"), map_location="cpu", weights_only=True)
     eager = TinyCenterNet(NetConfig(**ckpt["net"]))
     eager.load_state_dict(ckpt["state_dict"])
@@ -80,6 +83,15 @@ def main() -> int:
         "detect(): OpenCV DNN backend": rate(cv_det.detect, frames, args.seconds),
         "detect(): ONNX Runtime backend (the default)": rate(ort_det.detect, frames, args.seconds),
     }
+    if pair.refiner is not None:
+        boxes = np.array([[150.0, 110.0, 156.0, 114.0], [40.0, 60.0, 52.0, 68.0], [250.0, 200.0, 253.0, 202.0]])
+        for n in (1, 3):
+            rows[f"refiner alone, {n} candidate(s)"] = rate(lambda img, n=n: pair.refiner.refine(img, boxes[:n]),
+                                                             frames, args.seconds)
+        # random frames give the first stage few peaks: every frame here pays for `candidates` crops
+        forced = CnnDetector(args.weights, backend="onnxruntime", threads=1)
+        forced.refiner.info = dataclasses.replace(forced.refiner.info, candidate_threshold=1e-4)
+        rows["detect(): both stages, every candidate refined"] = rate(forced.detect, frames, args.seconds)
     for spec in args.input or ["640x480"]:
         size = parse_input_size(None if spec == "none" else spec)
         if size is None:

@@ -24,6 +24,24 @@ def test_shipped_weights_are_in_the_package_and_small() -> None:
     info = json.loads(DEFAULT_WEIGHTS.with_suffix(".json").read_text())
     assert (info["width"], info["height"]) == (320, 240)
     assert 0.0 < info["score_threshold"] < 1.0
+    # the second stage it names ships beside it (agent/vision/refiner.py)
+    assert info["refiner"] == "refiner.onnx"
+    for name in ("refiner.onnx", "refiner.json", "refiner.pt"):
+        path = DEFAULT_WEIGHTS.parent / name
+        assert path.exists() and path.stat().st_size < 5_000_000, path
+    refiner = json.loads((DEFAULT_WEIGHTS.parent / "refiner.json").read_text())
+    assert 0.0 < refiner["score_threshold"] < 1.0 and refiner["crop"]["patch"] == 32
+
+
+def test_shipped_detector_runs_both_stages_by_default() -> None:
+    det = CnnDetector()
+    assert det.refiner is not None and CnnDetector(refiner=False).refiner is None
+    # a dark 6 x 4 px quad-sized blob on a sky gradient: whatever the scores, both stages run on it
+    img = np.zeros((240, 320, 3), np.uint8)
+    img[:] = (150, 190, 235)
+    img[118:122, 157:163] = (30, 30, 30)
+    for d in det.detect(img, score_threshold=0.01, max_detections=3):
+        assert 0.0 < d.score <= 1.0
 
 
 @pytest.mark.parametrize("backend", ["onnxruntime", "opencv", "torch"])
@@ -36,7 +54,7 @@ def test_shipped_detector_loads_and_ignores_a_blank_sky(backend: str) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=False, reason="issue 4 open: the shipped weights find 31/36 held-out intruders "
+@pytest.mark.xfail(strict=False, reason="issue 4 open: the shipped pair finds 32/36 held-out intruders (r9 alone 31) "
                    "(target 34/36); see agent/vision/MODEL_CARD.md")
 def test_shipped_detector_finds_the_intruder_in_held_out_renders() -> None:
     from flightsim.dataset import label_box

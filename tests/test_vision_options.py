@@ -124,6 +124,8 @@ def _weights_with(tmp_path, **fields):  # noqa: ANN001, ANN202
     from agent.vision.cnn_detector import DEFAULT_WEIGHTS
 
     shutil.copy(DEFAULT_WEIGHTS, tmp_path / "detector.onnx")
+    for name in ("refiner.onnx", "refiner.json"):  # the second stage detector.json names
+        shutil.copy(DEFAULT_WEIGHTS.parent / name, tmp_path / name)
     info = json.loads(DEFAULT_WEIGHTS.with_suffix(".json").read_text())
     (tmp_path / "detector.json").write_text(json.dumps({**info, **fields}))
     return tmp_path

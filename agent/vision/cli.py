@@ -13,7 +13,7 @@ log = logging.getLogger(__name__)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    sub = parser.add_subparsers(dest="detector_command", metavar="{train,eval,mine}")
+    sub = parser.add_subparsers(dest="detector_command", metavar="{train,refine,eval,mine}")
     sub.required = True
     t = sub.add_parser("train", help="train the detector on a YOLO-layout dataset and export ONNX")
     t.add_argument("--data", type=Path, required=True, action="append",
@@ -37,6 +37,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                    help="input the agent runs the weights at for near intruders, written to detector.json "
                         "(default: the training size; e.g. 320x240 for weights trained on 640x480 frames)")
 
+    r = sub.add_parser("refine", help="train the second stage (re-scores and re-boxes small candidates) "
+                       "on a detector's own candidates; writes a run folder holding both stages")
+    r.add_argument("--data", type=Path, required=True, action="append",
+                   help="dataset folder (images/, labels/); repeat to train on several together")
+    r.add_argument("--out", type=Path, default=Path("/tmp/chase-refiner"),
+                   help="run folder: detector.{onnx,json,pt} (the first stage, naming the refiner) and refiner.*")
+    r.add_argument("--weights", type=Path, default=None, help="the first stage: detector.onnx or a folder (default: shipped)")
+    r.add_argument("--epochs", type=int, default=12)
+    r.add_argument("--lr", type=float, default=2e-3)
+    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--threads", type=int, default=2, help="torch threads for the crops (default 2)")
+    r.add_argument("--max-train-images", type=int, default=None)
+    r.add_argument("--threshold", type=score_threshold_arg, default=None, metavar="T",
+                   help="the refined score a small candidate needs, written to refiner.json (default: the "
+                        "validation F1's best)")
+    r.add_argument("--patch", type=int, default=32, help="crop side the second stage sees, px (multiple of 8; default 32)")
+    r.add_argument("--context", type=float, default=4.0, help="crop side / the candidate's longer side (default 4)")
+    r.add_argument("--export", type=Path, default=None,
+                   help="also copy the pair here (e.g. agent/weights: detector.json then names refiner.onnx)")
+
     e = sub.add_parser("eval", help="precision / recall / mean IoU by distance band, and frames/s")
     e.add_argument("--data", type=Path, required=True)
     e.add_argument("--split", default="all", help="train, val, test or all (default: all; use a held-out set)")
@@ -45,6 +65,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     e.add_argument("--backend", choices=("auto", "onnxruntime", "opencv", "torch"), default="auto",
                    help="inference backend (default auto: onnxruntime when installed, else opencv)")
     e.add_argument("--score-threshold", type=float, default=None)
+    e.add_argument("--no-refiner", action="store_true",
+                   help="the first stage alone, even where detector.json names a refiner")
     e.add_argument("--input", default=None, metavar="WxH",
                    help="run the detector at this input size (multiples of 16; default: the model's, 320x240), "
                         "e.g. 640x480 on a set rendered with `chase dataset --width 640 --height 480`")
@@ -74,6 +96,8 @@ def run(args: argparse.Namespace) -> int:
         return _train(args)
     if args.detector_command == "mine":
         return _mine(args)
+    if args.detector_command == "refine":
+        return _refine(args)
     return _eval(args)
 
 
@@ -99,6 +123,27 @@ def _mine(args: argparse.Namespace) -> int:
         for key, value in mine(det, samples, args.out, config=config).items():
             totals[key] = totals.get(key, 0) + value
     print(json.dumps(totals, indent=2))
+    return 0
+
+
+def _refine(args: argparse.Namespace) -> int:
+    from agent.vision.refiner_train import RefineConfig, export_pair, train_refiner
+
+    from agent.vision.refiner import CropConfig
+
+    if args.epochs < 1:
+        raise SystemExit("chase detector refine: --epochs must be >= 1")
+    if args.patch < 8 or args.patch % 8:
+        raise SystemExit(f"chase detector refine: --patch must be a multiple of 8, got {args.patch}")
+    if not args.context > 1.0:
+        raise SystemExit(f"chase detector refine: --context must be > 1, got {args.context}")
+    cfg = RefineConfig(data=tuple(args.data), out=args.out, weights=args.weights, epochs=args.epochs, lr=args.lr,
+                       seed=args.seed, threads=args.threads, max_train_images=args.max_train_images,
+                       crop=CropConfig(context=args.context, patch=args.patch), threshold=args.threshold)
+    summary = train_refiner(cfg)
+    if args.export:
+        export_pair(args.out, args.export)
+    print(json.dumps({k: summary[k] for k in ("crops", "train_wall_s", "threshold")}, indent=2))
     return 0
 
 
@@ -152,7 +197,8 @@ def _eval(args: argparse.Namespace) -> int:
             kw["input_size"] = parse_input_size(args.input)
         except ValueError as exc:
             raise SystemExit(f"chase detector eval: --input: {exc}") from None
-        det = CnnDetector(args.weights, backend=args.backend, score_threshold=args.score_threshold, **kw)
+        det = CnnDetector(args.weights, backend=args.backend, score_threshold=args.score_threshold,
+                          refiner=not args.no_refiner, **kw)
         trained_on = _trained_on(det.path)
         if trained_on and args.data.resolve() in {Path(p).resolve() for p in trained_on.split(",")}:
             log.warning("%s is a dataset these weights were trained on: use a held-out set", args.data)
@@ -163,6 +209,8 @@ def _eval(args: argparse.Namespace) -> int:
     report["iou_threshold"] = args.iou
     info = getattr(det, "info", None)
     report["input_size"] = None if info is None else [info.width, info.height]
+    refiner = getattr(det, "refiner", None)
+    report["refiner"] = None if refiner is None else str(refiner.path)
     if args.fps_seconds > 0:
         report["fps"], report["fps_cpu"] = measure_fps(det, [s.load_rgb() for s in samples[:50]], args.fps_seconds)
     else:

@@ -13,8 +13,9 @@ import cv2
 import numpy as np
 
 from agent.vision import centernet_decode
-from agent.vision.boxes import Letterbox, image_blob, letterbox
+from agent.vision.boxes import Letterbox, image_blob, iou_matrix, letterbox, nms
 from agent.vision.onnx_runtime import ort_forward, resolve_backend
+from agent.vision.refiner import BoxRefiner
 from agent.vision.types import Detection, validate_image
 
 log = logging.getLogger(__name__)
@@ -36,6 +37,9 @@ class ModelInfo:
     # The input for near intruders (``detector_pair``): weights trained on 640x480 frames miss a box
     # wider than their ~250 px receptive field and find it at 320x240. None: the model's own size.
     near_input: tuple[int, int] | None = None
+    # A second stage for small candidates (``agent.vision.refiner``): its ONNX file, relative to
+    # this JSON's folder; None: the first stage alone.
+    refiner: str | None = None
 
     @classmethod
     def load(cls, onnx_path: Path) -> ModelInfo:
@@ -44,7 +48,7 @@ class ModelInfo:
             log.warning("no %s next to the model; assuming 320x240 stride 4", side.name)
             return cls()
         data = json.loads(side.read_text())
-        info = cls(**{k: data[k] for k in ("width", "height", "stride", "score_threshold", "max_detections", "net")
+        info = cls(**{k: data[k] for k in ("width", "height", "stride", "score_threshold", "max_detections", "net", "refiner")
                       if k in data})
         if data.get("near_input") is not None:
             near = data["near_input"]
@@ -100,12 +104,9 @@ class CnnDetector:
         nms_iou: float = 0.5,
         max_detections: int | None = None,
         input_size: tuple[int, int] | None = None,
+        refiner: str | Path | bool = True,
     ):
-        path = Path(weights) if weights is not None else DEFAULT_WEIGHTS
-        if path.is_dir():  # a run folder of `chase detector train`, or agent/weights
-            path = path / "detector.onnx"
-        if path.suffix == ".pt":
-            path = path.with_suffix(".onnx")
+        path = weights_path(weights)  # a file, or a run folder of `chase detector train`, or agent/weights
         if not path.exists():
             raise FileNotFoundError(f"detector weights not found: {path}")
         self.path = path
@@ -131,6 +132,14 @@ class CnnDetector:
             self._forward = self._forward_torch
         else:
             raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+        # refiner True: the one detector.json names (if any); False: none; a path: that one
+        self.refiner: BoxRefiner | None = None
+        if refiner is True and self.info.refiner:
+            refiner = path.parent / self.info.refiner
+        if refiner not in (True, False, None):
+            self.refiner = BoxRefiner(refiner, threads)
+        self.refiner_threshold = None if self.refiner is None else (
+            self.refiner.info.score_threshold if score_threshold is None else float(score_threshold))
 
     def preprocess(self, image: np.ndarray) -> tuple[np.ndarray, Letterbox]:
         fitted, lb = letterbox(image, self.info.width, self.info.height)
@@ -154,17 +163,40 @@ class CnnDetector:
         blob, _ = self.preprocess(validate_image(image))
         return self._forward(blob)
 
+    def candidates(self, image: np.ndarray, score_threshold: float, max_detections: int
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, Letterbox]:
+        """The first stage alone: (boxes in network-input pixels, scores, the network-input image,
+        its letterbox), best first."""
+        fitted, lb = letterbox(image, self.info.width, self.info.height)
+        out = self._forward(image_blob(fitted))
+        boxes, scores = centernet_decode.decode(out, self.info.stride, score_threshold, self.nms_iou, max_detections)
+        return boxes, scores, fitted, lb
+
     def detect(self, image: np.ndarray, *, score_threshold: float | None = None,
                max_detections: int | None = None) -> list[Detection]:
         """Boxes best first; ``score_threshold`` / ``max_detections`` override the detector's own for
-        this call (the box filter's second, low-score association asks for weaker candidates)."""
+        this call."""
         image = validate_image(image)
-        blob, lb = self.preprocess(image)
-        out = self._forward(blob)
-        boxes, scores = centernet_decode.decode(
-            out, self.info.stride, self.score_threshold if score_threshold is None else score_threshold,
-            self.nms_iou, self.max_detections if max_detections is None else max_detections,
-        )
+        keep = self.max_detections if max_detections is None else max_detections
+        if score_threshold is None:
+            boxes, scores, _, lb = self._passes(image, keep, None)
+        else:  # one threshold for every candidate, refined or not
+            boxes, scores, _, lb = self._passes(image, keep, float(score_threshold), own=False)
+        return self._detections(image, boxes, scores, lb)
+
+    def detect_split(self, image: np.ndarray, weak_threshold: float, weak_count: int
+                     ) -> tuple[list[Detection], list[Detection]]:
+        """(what ``detect`` returns, up to ``weak_count`` more boxes down to ``weak_threshold``):
+        one pass, for the box filter's second, low-score association."""
+        image = validate_image(image)
+        boxes, scores, strong, lb = self._passes(image, self.max_detections + weak_count, weak_threshold,
+                                                 strong_keep=self.max_detections)
+        first = np.flatnonzero(strong)[: self.max_detections]
+        rest = np.setdiff1d(np.arange(len(boxes)), first)[:weak_count]  # in order: best first
+        dets = self._detections(image, boxes[np.concatenate([first, rest])], scores[np.concatenate([first, rest])], lb)
+        return dets[: len(first)], dets[len(first) :]
+
+    def _detections(self, image: np.ndarray, boxes: np.ndarray, scores: np.ndarray, lb: Letterbox) -> list[Detection]:
         if len(boxes) == 0:
             return []
         boxes = lb.to_image(boxes)
@@ -173,8 +205,78 @@ class CnnDetector:
         boxes[:, [1, 3]] = boxes[:, [1, 3]].clip(0, h)
         return [Detection(tuple(float(v) for v in b), float(s)) for b, s in zip(boxes, scores)]
 
+    def _passes(self, image: np.ndarray, keep: int, extra_threshold: float | None, own: bool = True,
+                strong_keep: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, Letterbox]:
+        """(boxes in network-input pixels, scores, strong mask, letterbox), strong first, then best
+        first, at most ``keep``. Strong: above the candidate's own threshold (``own``; else
+        ``extra_threshold``). Kept: strong, or above ``extra_threshold``. ``strong_keep``: the
+        ``keep`` of the plain pass whose strong boxes these must equal (``detect_split``).
+
+        With a refiner the first stage's best peaks are taken down to its candidate threshold; each
+        small one is re-boxed by the refiner and scored by the geometric mean of the two stages'
+        probabilities (they err on different candidates: held out, the mean tells intruder from
+        clutter with AUC 0.998 against 0.987 and 0.995 for either alone) and needs the refiner's
+        threshold; a large one keeps the first stage's box, score and threshold."""
+        low = self.score_threshold if extra_threshold is None else min(extra_threshold, self.score_threshold)
+        if not own:
+            low = float(extra_threshold)
+        if self.refiner is None:
+            boxes, scores, _, lb = self.candidates(image, low, keep)
+            strong = scores >= (self.score_threshold if own else low)
+            return boxes, scores, strong, lb
+        info = self.refiner.info
+        # the candidates a plain pass refines, whatever this call asks for besides: so the strong
+        # boxes of a split pass are the plain pass's to the bit
+        pool = max(keep if strong_keep is None else strong_keep, info.candidates)
+        eligible_from = min(self.score_threshold if own else low, info.candidate_threshold)
+        budget = max(keep, pool)
+        boxes, scores, fitted, lb = self.candidates(image, min(low, info.candidate_threshold),
+                                                    max(budget, DECODE_BUDGET))
+        boxes, scores = boxes[:budget], scores[:budget]
+        own_threshold = np.full(len(boxes), self.score_threshold if own else low)
+        eligible = (np.arange(len(boxes)) < pool) & (scores >= eligible_from)
+        if len(boxes):
+            longest = np.maximum(boxes[:, 2] - boxes[:, 0], boxes[:, 3] - boxes[:, 1])
+            small = longest <= info.crop.max_box_px
+            if small.any():
+                refined, probs = self.refiner.refine(fitted, boxes[small])
+                boxes, scores = boxes.copy(), scores.copy()
+                boxes[small], scores[small] = refined, np.sqrt(scores[small] * probs)
+                if own:
+                    own_threshold[small] = self.refiner_threshold
+        strong = eligible & (scores >= own_threshold)
+        weak = ~strong & (scores >= low) if extra_threshold is not None else np.zeros(len(boxes), bool)
+        # NMS among the strong, then among the weak with those over a kept strong box dropped: a
+        # weak box never suppresses a strong one
+        s_idx = np.flatnonzero(strong)[nms(boxes[strong], scores[strong], self.nms_iou, int(strong.sum()))]
+        w_idx = np.flatnonzero(weak)[nms(boxes[weak], scores[weak], self.nms_iou, int(weak.sum()))]
+        if len(s_idx) and len(w_idx):
+            w_idx = w_idx[iou_matrix(boxes[w_idx], boxes[s_idx]).max(axis=1) <= self.nms_iou]
+        order = np.concatenate([s_idx, w_idx]).astype(np.int64)[:keep]
+        return boxes[order], scores[order], strong[order], lb
+
+
+# Peaks decoded before the refiner's pool is cut from them (4x as many raw peaks go into NMS): one
+# budget for every call, so that a call asking for more boxes sees the same best ones.
+DECODE_BUDGET = 16
+
 
 BACKENDS = ("auto", "onnxruntime", "opencv", "torch")
+
+
+def weights_path(weights: str | Path | None) -> Path:
+    """The ONNX file ``CnnDetector(weights)`` loads (None: the shipped one; a folder: its detector.onnx)."""
+    path = Path(weights) if weights is not None else DEFAULT_WEIGHTS
+    if path.is_dir():
+        path = path / "detector.onnx"
+    return path.with_suffix(".onnx") if path.suffix == ".pt" else path
+
+
+def describe(weights: str | Path | None) -> dict:
+    """What a run records about its detector: the ONNX file and the second stage it names (or None)."""
+    path = weights_path(weights)
+    info = ModelInfo.load(path) if path.exists() else ModelInfo()
+    return {"detector": str(path), "refiner": str(path.parent / info.refiner) if info.refiner else None}
 
 
 def _load_torch(pt_path: Path):
@@ -197,17 +299,19 @@ LARGE_INPUT_SCORE_THRESHOLD = 0.5
 
 
 def detector_pair(weights: str | Path | None = None, input_size: tuple[int, int] | None = None,
-                  score_threshold: float | None = None) -> tuple[CnnDetector, CnnDetector | None]:
+                  score_threshold: float | None = None, refiner: bool = True) -> tuple[CnnDetector, CnnDetector | None]:
     """The detector at ``input_size`` (None: the model's own) and, when that is larger than the
     model's near input (``ModelInfo.near_input``, else the size it was trained at), the same weights
     at the near input for near intruders (``VisionSource.near_detector``), else None.
     ``score_threshold`` None: the model's own, or ``LARGE_INPUT_SCORE_THRESHOLD`` when run above the
-    size it was trained at; both detectors use the same one."""
-    main = CnnDetector(weights, input_size=input_size, score_threshold=score_threshold)
+    size it was trained at; both detectors use the same one. ``refiner``: the second stage the
+    weights' detector.json names (if any) in both."""
+    main = CnnDetector(weights, input_size=input_size, score_threshold=score_threshold, refiner=refiner)
     own = ModelInfo.load(main.path)
     near_size = own.near_input or (own.width, own.height)
     if main.info.width * main.info.height > own.width * own.height and score_threshold is None:
         main.score_threshold = LARGE_INPUT_SCORE_THRESHOLD
     if main.info.width * main.info.height <= near_size[0] * near_size[1]:
         return main, None
-    return main, CnnDetector(main.path, input_size=near_size, score_threshold=main.score_threshold)
+    return main, CnnDetector(main.path, input_size=near_size, score_threshold=main.score_threshold,
+                             refiner=refiner and main.refiner is not None)

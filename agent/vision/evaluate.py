@@ -96,6 +96,8 @@ def format_report(d: dict) -> str:
     if d.get("smallest_found_px") is not None:
         dist = d.get("smallest_found_distance_m")
         lines.append(f"smallest box found: {d['smallest_found_px']:.1f} px" + (f" at {dist:.1f} m" if dist else ""))
+    if d.get("refiner"):
+        lines.append(f"second stage: {d['refiner']} (small candidates re-scored and re-boxed)")
     if d.get("fps"):
         cpu = f", {d['fps_cpu']:.0f} per CPU second" if d.get("fps_cpu") else ""
         lines.append(f"frames/s (one core, incl. pre/post-processing): {d['fps']:.0f} wall{cpu}")
