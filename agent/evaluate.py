@@ -404,6 +404,14 @@ def run(args: argparse.Namespace) -> int:
         return 2
     steps = args.endurance if endurance else args.max_steps
     cfg = _eval_config(args, trained_scale, steps)
+    # what the workers load, read now: a detector.json changed during a long run does not change it
+    detector_record: dict = {}
+    if args.source == "vision":
+        from agent.vision.cnn_detector import describe
+
+        detector_record = describe(cfg.detector_weights)
+        if not cfg.detector_refiner:
+            detector_record["refiner"] = None
     episodes = len(indices)
     from tqdm import tqdm
 
@@ -442,12 +450,7 @@ def run(args: argparse.Namespace) -> int:
                    max_steps=steps, action_scale=asdict(cfg.action_scale), wall_s=wall,
                    steps_per_s=total_steps / wall if wall > 0 else None, endurance=endurance,
                    workers=args.workers if parallel else 1, search=getattr(args, "search", "policy"))
-    if args.source == "vision":
-        from agent.vision.cnn_detector import describe
-
-        summary.update(describe(cfg.detector_weights))
-        if not cfg.detector_refiner:
-            summary["refiner"] = None
+    summary.update(detector_record)
     if getattr(args, "only", None) and not endurance:
         summary["only"] = [i + 1 for i in indices]
     if endurance:

@@ -215,7 +215,7 @@ class CnnDetector:
         With a refiner the first stage's best peaks are taken down to its candidate threshold; each
         small one is re-boxed by the refiner and scored by the geometric mean of the two stages'
         probabilities (they err on different candidates: held out, the mean tells intruder from
-        clutter with AUC 0.998 against 0.987 and 0.995 for either alone) and needs the refiner's
+        clutter with AUC 0.998 against 0.987 and 0.997 for either alone) and needs the refiner's
         threshold; a large one keeps the first stage's box, score and threshold."""
         low = self.score_threshold if extra_threshold is None else min(extra_threshold, self.score_threshold)
         if not own:
