@@ -127,9 +127,8 @@ def _mine(args: argparse.Namespace) -> int:
 
 
 def _refine(args: argparse.Namespace) -> int:
-    from agent.vision.refiner_train import RefineConfig, export_pair, train_refiner
-
     from agent.vision.refiner import CropConfig
+    from agent.vision.refiner_train import RefineConfig, export_pair, train_refiner
 
     if args.epochs < 1:
         raise SystemExit("chase detector refine: --epochs must be >= 1")

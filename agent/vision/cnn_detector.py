@@ -193,7 +193,8 @@ class CnnDetector:
                                                  strong_keep=self.max_detections)
         first = np.flatnonzero(strong)[: self.max_detections]
         rest = np.setdiff1d(np.arange(len(boxes)), first)[:weak_count]  # in order: best first
-        dets = self._detections(image, boxes[np.concatenate([first, rest])], scores[np.concatenate([first, rest])], lb)
+        order = np.concatenate([first, rest])
+        dets = self._detections(image, boxes[order], scores[order], lb)
         return dets[: len(first)], dets[len(first) :]
 
     def _detections(self, image: np.ndarray, boxes: np.ndarray, scores: np.ndarray, lb: Letterbox) -> list[Detection]:
@@ -217,9 +218,10 @@ class CnnDetector:
         probabilities (they err on different candidates: held out, the mean tells intruder from
         clutter with AUC 0.998 against 0.987 and 0.997 for either alone) and needs the refiner's
         threshold; a large one keeps the first stage's box, score and threshold."""
-        low = self.score_threshold if extra_threshold is None else min(extra_threshold, self.score_threshold)
         if not own:
             low = float(extra_threshold)
+        else:
+            low = self.score_threshold if extra_threshold is None else min(extra_threshold, self.score_threshold)
         if self.refiner is None:
             boxes, scores, _, lb = self.candidates(image, low, keep)
             strong = scores >= (self.score_threshold if own else low)
@@ -240,7 +242,6 @@ class CnnDetector:
             small = longest <= info.crop.max_box_px
             if small.any():
                 refined, probs = self.refiner.refine(fitted, boxes[small])
-                boxes, scores = boxes.copy(), scores.copy()
                 boxes[small], scores[small] = refined, np.sqrt(scores[small] * probs)
                 if own:
                     own_threshold[small] = self.refiner_threshold

@@ -28,6 +28,7 @@ import numpy as np
 from tqdm import tqdm
 
 from agent.vision.augment import AugmentConfig, augment
+from agent.vision.export import OPSET
 from agent.vision.metrics import Report, frame_distance, match
 from agent.vision.refiner import CropConfig, RefinerInfo, box_to_crop, build_net, crop_patch
 from agent.vision.yolo_data import Sample, load_split
@@ -54,8 +55,8 @@ class RefineConfig:
     jitter_scale: tuple[float, float] = (0.6, 1.6)
     center_weight: float = 10.0  # L1 on the centre (crop units) against the log size
     crop: CropConfig = field(default_factory=CropConfig)
-    candidate_threshold: float = 0.1
-    candidates: int = 3
+    candidate_threshold: float = RefinerInfo.candidate_threshold  # written to refiner.json
+    candidates: int = RefinerInfo.candidates
     max_train_images: int | None = None
     threshold: float | None = None  # written to refiner.json (None: the validation F1's best)
 
@@ -73,7 +74,7 @@ def label_crop(cx: float, cy: float, side: float, truth: np.ndarray) -> np.ndarr
 
 
 class CropSet:
-    """Crops (N, PATCH, PATCH, 3) uint8 with labels and box targets, grown by ``add``."""
+    """Crops (N, patch, patch, 3) uint8 with labels and box targets, grown by ``add``."""
 
     def __init__(self):
         self.crops: list[np.ndarray] = []
@@ -179,7 +180,10 @@ def fit(crops: np.ndarray, labels: np.ndarray, regs: np.ndarray, cfg: RefineConf
 
 
 def score_pipeline(detector, samples: list[Sample], thresholds: tuple[float, ...]) -> dict[float, Report]:
-    """Both stages over ``samples`` at each refiner threshold (the candidates computed once)."""
+    """Both stages over ``samples`` at each refiner threshold: one full pass per threshold (about
+    a minute for a few thousand validation frames, at training time only). A candidate's refined
+    score does not depend on the threshold, but which box is kept does (a large candidate keeps the
+    first stage's threshold)."""
     reports = {t: Report() for t in thresholds}
     for s in tqdm(samples, desc="validating", mininterval=5):
         img = s.load_rgb()
@@ -203,7 +207,7 @@ def export(net, path: Path, patch: int) -> None:  # noqa: ANN001
     dummy = torch.zeros(1, 3, patch, patch)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        torch.onnx.export(net, (dummy,), str(path), dynamo=False, opset_version=13, input_names=["crops"],
+        torch.onnx.export(net, (dummy,), str(path), dynamo=False, opset_version=OPSET, input_names=["crops"],
                           output_names=["refined"], dynamic_axes={"crops": {0: "n"}, "refined": {0: "n"}},
                           do_constant_folding=True)
 
