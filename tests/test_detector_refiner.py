@@ -135,3 +135,43 @@ def test_a_detector_json_naming_a_missing_refiner_is_a_clear_error(tmp_path) -> 
     with pytest.raises(FileNotFoundError, match="gone.onnx"):
         CnnDetector(tmp_path)
     assert CnnDetector(tmp_path, refiner=False).refiner is None  # the first stage alone still loads
+
+
+def test_letterbox_to_input_inverts_to_image() -> None:
+    from agent.vision.boxes import letterbox
+
+    _, lb = letterbox(np.zeros((250, 330, 3), np.uint8), 320, 240)
+    boxes = np.array([[10.0, 20.0, 30.0, 45.0], [300.0, 200.0, 329.0, 249.0]])
+    assert np.allclose(lb.to_image(lb.to_input(boxes)), boxes)
+    assert lb.to_input(np.zeros((0, 4))).shape == (0, 4)
+
+
+@pytest.mark.parametrize("size", [(640, 480), (330, 250)])
+def test_crops_are_mined_at_the_frame_size_and_cut_on_the_truth(size, tmp_path) -> None:
+    """A 640x480 set is mined by the first stage at 640x480 (as the chase runs it); a size the
+    network cannot take is letterboxed and the truth mapped with it: either way the crop around a
+    true box shows that box (a bright square on black: the crop's middle is bright, its corners dark)."""
+    import cv2
+
+    from agent.vision.cnn_detector import DEFAULT_WEIGHTS
+    from agent.vision.refiner_train import AtFrameSize, mine_crops
+    from agent.vision.yolo_data import Sample
+
+    w, h = size
+    img = np.zeros((h, w, 3), np.uint8)
+    truth = np.array([[200.0, 150.0, 216.0, 162.0]])
+    img[150:162, 200:216] = 255
+    cv2.imwrite(str(tmp_path / "f.png"), img)
+    sample = Sample(tmp_path / "f.png", truth, np.array([8.0]), w, h)
+    built = []
+    stage1 = AtFrameSize(lambda s: built.append(s) or CnnDetector(DEFAULT_WEIGHTS, refiner=False, input_size=s))
+    cfg = RefineConfig(data=(), augmented_copies=0, jitter_per_box=1, jitter_center=0.0, jitter_scale=(1.0, 1.0),
+                       mine_threshold=0.99)
+    crops = mine_crops(stage1, [sample], cfg)
+    assert built == [size if size[0] % 16 == 0 and size[1] % 16 == 0 else None]
+    jittered = [c for c, kind in zip(crops.crops, crops.kinds) if kind == 1]
+    assert len(jittered) == 1 and crops.labels[crops.kinds.index(1)] == 1.0
+    patch = jittered[0].astype(float).mean(axis=2)
+    mid = PATCH // 2
+    assert patch[mid - 1 : mid + 1, mid - 1 : mid + 1].mean() > 200
+    assert max(patch[0, 0], patch[0, -1], patch[-1, 0], patch[-1, -1]) < 30

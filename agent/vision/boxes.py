@@ -60,6 +60,13 @@ class Letterbox:
         out[:, [1, 3]] = (out[:, [1, 3]] - self.pad_y) / self.scale
         return out
 
+    def to_input(self, boxes: np.ndarray) -> np.ndarray:
+        """Original-image xyxy boxes -> network-input pixels (the inverse of ``to_image``)."""
+        out = np.asarray(boxes, dtype=np.float64).reshape(-1, 4).copy()
+        out[:, [0, 2]] = out[:, [0, 2]] * self.scale + self.pad_x
+        out[:, [1, 3]] = out[:, [1, 3]] * self.scale + self.pad_y
+        return out
+
 
 def image_blob(rgb: np.ndarray) -> np.ndarray:
     """HWC uint8 -> a new NCHW float32 array in 0..1, channels kept (the networks' input).

@@ -40,7 +40,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     r = sub.add_parser("refine", help="train the second stage (re-scores and re-boxes small candidates) "
                        "on a detector's own candidates; writes a run folder holding both stages")
     r.add_argument("--data", type=Path, required=True, action="append",
-                   help="dataset folder (images/, labels/); repeat to train on several together")
+                   help="dataset folder (images/, labels/); repeat to train on several together. The first "
+                        "stage runs on each at its frames' own size (a 640x480 set at 640x480, as the "
+                        "vision chase runs it on a 640x480 camera)")
     r.add_argument("--out", type=Path, default=Path("/tmp/chase-refiner"),
                    help="run folder: detector.{onnx,json,pt} (the first stage, naming the refiner) and refiner.*")
     r.add_argument("--weights", type=Path, default=None, help="the first stage: detector.onnx or a folder (default: shipped)")

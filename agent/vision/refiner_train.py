@@ -94,16 +94,38 @@ class CropSet:
         return np.stack(self.crops), np.asarray(self.labels, np.float32), np.stack(self.targets)
 
 
+class AtFrameSize:
+    """One detector per frame size, built on first use by ``make(size)``: each set is mined and
+    validated at its own frames' size, as the vision chase runs the first stage on its camera's
+    (a 640x480 set at 640x480, where the candidates, their clutter and the crops' detail are the
+    chase's, not a 320x240 letterbox's)."""
+
+    def __init__(self, make):  # noqa: ANN001 - (w, h) | None -> CnnDetector
+        self.make = make
+        self.by_size: dict = {}
+
+    def __call__(self, image: np.ndarray):  # noqa: ANN204
+        h, w = image.shape[:2]
+        fits = w % 16 == 0 and h % 16 == 0  # agent.vision.cnn_detector.INPUT_MULTIPLE; else letterboxed
+        size = (w, h) if fits else None
+        if size not in self.by_size:
+            self.by_size[size] = self.make(size)
+        return self.by_size[size]
+
+
 def mine_crops(detector, samples: list[Sample], cfg: RefineConfig) -> CropSet:
-    """Step 1 and 2 of the module docstring over ``samples``."""
+    """Step 1 and 2 of the module docstring over ``samples``; ``detector``: a first stage, or an
+    ``AtFrameSize`` of them."""
     out = CropSet()
     aug = AugmentConfig()
     for k, s in enumerate(tqdm(samples, desc="mining crops", mininterval=5)):
         rng = np.random.default_rng([cfg.seed, k, 31])
         base = s.load_rgb()
+        stage1 = detector(base) if isinstance(detector, AtFrameSize) else detector
         views = [(base, s.boxes_px)] + [augment(base, s.boxes_px, rng, aug) for _ in range(cfg.augmented_copies)]
         for img, truth in views:
-            boxes, _, fitted, _ = detector.candidates(img, cfg.mine_threshold, cfg.mine_candidates)
+            boxes, _, fitted, lb = stage1.candidates(img, cfg.mine_threshold, cfg.mine_candidates)
+            truth = lb.to_input(truth)  # crops are cut from the network input (the same pixels at its own size)
             for b in boxes:
                 if max(b[2] - b[0], b[3] - b[1]) <= cfg.crop.max_box_px:
                     out.add(fitted, b, truth, cfg.crop, 0)
@@ -183,10 +205,13 @@ def score_pipeline(detector, samples: list[Sample], thresholds: tuple[float, ...
     """Both stages over ``samples`` at each refiner threshold: one full pass per threshold (about
     a minute for a few thousand validation frames, at training time only). A candidate's refined
     score does not depend on the threshold, but which box is kept does (a large candidate keeps the
-    first stage's threshold)."""
+    first stage's threshold). ``detector``: the pair, or an ``AtFrameSize`` of pairs."""
     reports = {t: Report() for t in thresholds}
+    sized = detector if isinstance(detector, AtFrameSize) else None
     for s in tqdm(samples, desc="validating", mininterval=5):
         img = s.load_rgb()
+        if sized is not None:
+            detector = sized(img)
         dets_by_t = {}
         for t in thresholds:
             detector.refiner_threshold = t
@@ -215,11 +240,14 @@ def export(net, path: Path, patch: int) -> None:  # noqa: ANN001
 def train_refiner(cfg: RefineConfig) -> dict:
     import torch
 
-    from agent.vision.cnn_detector import DEFAULT_WEIGHTS, CnnDetector
+    from agent.vision.cnn_detector import DEFAULT_WEIGHTS, CnnDetector, detector_pair
 
     torch.set_num_threads(cfg.threads)
     cfg.out.mkdir(parents=True, exist_ok=True)
     stage1 = CnnDetector(cfg.weights, refiner=False)
+    own_size = (stage1.info.width, stage1.info.height)
+    stage1_at = AtFrameSize(lambda size: stage1 if size in (None, own_size) else
+                            CnnDetector(cfg.weights, refiner=False, input_size=size))
     train_s = [s for root in cfg.data for s in load_split(root, "train") if not s.ambiguous]
     val_s = [s for root in cfg.data if (root / "images" / "val").is_dir() for s in load_split(root, "val")
              if not s.ambiguous]
@@ -228,7 +256,7 @@ def train_refiner(cfg: RefineConfig) -> dict:
     if cfg.max_train_images:
         train_s = [train_s[k] for k in np.random.default_rng(cfg.seed).permutation(len(train_s))[: cfg.max_train_images]]
     t0 = time.perf_counter()
-    crops = mine_crops(stage1, train_s, cfg)
+    crops = mine_crops(stage1_at, train_s, cfg)
     x, y, r = crops.arrays()
     kinds = np.asarray(crops.kinds)
     log.info("%d crops from %d images (%d intruder; first-stage candidates %d, of them intruder %d) in %.0fs",
@@ -249,9 +277,10 @@ def train_refiner(cfg: RefineConfig) -> dict:
     side = json.loads(src.with_suffix(".json").read_text()) if src.with_suffix(".json").exists() else {}
     side["refiner"] = "refiner.onnx"
     (cfg.out / "detector.json").write_text(json.dumps(side, indent=2) + "\n")
-    pair = CnnDetector(cfg.out)
+    # each set at its frames' size with the first stage's threshold there, as the chase sets it
+    pair_at = AtFrameSize(lambda size: detector_pair(cfg.out, None if size == own_size else size)[0])
     thresholds = (0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6)
-    reports = score_pipeline(pair, val_s, thresholds)
+    reports = score_pipeline(pair_at, val_s, thresholds)
     table = {t: {"precision": rep.overall.precision, "recall": rep.overall.recall, "core_precision": rep.core.precision,
                  "core_recall": rep.core.recall} for t, rep in reports.items()}
     best = max(thresholds, key=lambda t: 2 * table[t]["precision"] * table[t]["recall"]
