@@ -184,12 +184,18 @@ def test_detector_eval_writes_the_json_keys_and_takes_an_input_size(data, tmp_pa
     at a larger one; a bad --input is refused with the reason."""
     from chase.cli import main
 
-    for extra, size in (([], [320, 240]), (["--input", "640x480"], [640, 480])):
+    from agent.vision.cnn_detector import DEFAULT_WEIGHTS, LARGE_INPUT_SCORE_THRESHOLD, ModelInfo
+
+    tuned = ModelInfo.load(DEFAULT_WEIGHTS).score_threshold
+    # above the model's size the first stage runs at the vision chase's threshold unless told
+    cases = (([], [320, 240], tuned), (["--input", "640x480"], [640, 480], LARGE_INPUT_SCORE_THRESHOLD),
+             (["--input", "640x480", "--score-threshold", "0.3"], [640, 480], 0.3))
+    for extra, size, threshold in cases:
         out = tmp_path / f"eval{size[0]}.json"
         assert main(["detector", "eval", "--data", str(data), "--fps-seconds", "0", "--json", str(out), *extra]) == 0
         report = json.loads(out.read_text())
         assert {"precision", "recall", "mean_iou", "fps", "by_distance"} <= set(report)
-        assert report["input_size"] == size
+        assert report["input_size"] == size and report["score_threshold"] == threshold
     with pytest.raises(SystemExit, match="multiple of 16"):
         main(["detector", "eval", "--data", str(data), "--input", "650x480"])
 

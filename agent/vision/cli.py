@@ -66,7 +66,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     e.add_argument("--yolo", type=Path, default=None, help="score a YOLOv5/v8 ONNX export instead")
     e.add_argument("--backend", choices=("auto", "onnxruntime", "opencv", "torch"), default="auto",
                    help="inference backend (default auto: onnxruntime when installed, else opencv)")
-    e.add_argument("--score-threshold", type=float, default=None)
+    e.add_argument("--score-threshold", type=float, default=None,
+                   help="one threshold for every candidate (default: the model's tuned ones; with --input "
+                        "above the model's size the first stage needs 0.5, as in the vision chase)")
     e.add_argument("--no-refiner", action="store_true",
                    help="the first stage alone, even where detector.json names a refiner")
     e.add_argument("--input", default=None, metavar="WxH",
@@ -191,7 +193,7 @@ def _eval(args: argparse.Namespace) -> int:
         kw = {} if args.score_threshold is None else {"score_threshold": args.score_threshold}
         det = YoloOnnxDetector(args.yolo, **kw)
     else:
-        from agent.vision.cnn_detector import CnnDetector, parse_input_size
+        from agent.vision.cnn_detector import CnnDetector, parse_input_size, use_large_input_threshold
 
         kw = {} if args.max_detections is None else {"max_detections": args.max_detections}
         try:
@@ -200,6 +202,8 @@ def _eval(args: argparse.Namespace) -> int:
             raise SystemExit(f"chase detector eval: --input: {exc}") from None
         det = CnnDetector(args.weights, backend=args.backend, score_threshold=args.score_threshold,
                           refiner=not args.no_refiner, **kw)
+        if args.score_threshold is None:
+            use_large_input_threshold(det)  # as the vision chase runs it at that input
         trained_on = _trained_on(det.path)
         if trained_on and args.data.resolve() in {Path(p).resolve() for p in trained_on.split(",")}:
             log.warning("%s is a dataset these weights were trained on: use a held-out set", args.data)
@@ -212,6 +216,8 @@ def _eval(args: argparse.Namespace) -> int:
     report["input_size"] = None if info is None else [info.width, info.height]
     refiner = getattr(det, "refiner", None)
     report["refiner"] = None if refiner is None else str(refiner.path)
+    report["score_threshold"] = getattr(det, "score_threshold", None)  # the first stage's (a YOLO model's own)
+    report["refiner_threshold"] = getattr(det, "refiner_threshold", None)
     if args.fps_seconds > 0:
         report["fps"], report["fps_cpu"] = measure_fps(det, [s.load_rgb() for s in samples[:50]], args.fps_seconds)
     else:

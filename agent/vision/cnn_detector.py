@@ -299,6 +299,15 @@ def _load_torch(pt_path: Path):
 LARGE_INPUT_SCORE_THRESHOLD = 0.5
 
 
+def use_large_input_threshold(detector: CnnDetector) -> None:
+    """Run above the size its weights were trained at, the first stage needs
+    ``LARGE_INPUT_SCORE_THRESHOLD`` (the second stage keeps its own: its crops are cut to the
+    candidate's size): what the vision chase and ``chase detector eval --input`` set unless told."""
+    own = ModelInfo.load(detector.path)
+    if detector.info.width * detector.info.height > own.width * own.height:
+        detector.score_threshold = LARGE_INPUT_SCORE_THRESHOLD
+
+
 def detector_pair(weights: str | Path | None = None, input_size: tuple[int, int] | None = None,
                   score_threshold: float | None = None, refiner: bool = True) -> tuple[CnnDetector, CnnDetector | None]:
     """The detector at ``input_size`` (None: the model's own) and, when that is larger than the
@@ -310,8 +319,8 @@ def detector_pair(weights: str | Path | None = None, input_size: tuple[int, int]
     main = CnnDetector(weights, input_size=input_size, score_threshold=score_threshold, refiner=refiner)
     own = ModelInfo.load(main.path)
     near_size = own.near_input or (own.width, own.height)
-    if main.info.width * main.info.height > own.width * own.height and score_threshold is None:
-        main.score_threshold = LARGE_INPUT_SCORE_THRESHOLD
+    if score_threshold is None:
+        use_large_input_threshold(main)
     if main.info.width * main.info.height <= near_size[0] * near_size[1]:
         return main, None
     return main, CnnDetector(main.path, input_size=near_size, score_threshold=main.score_threshold,
