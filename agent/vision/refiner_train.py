@@ -28,6 +28,7 @@ import numpy as np
 from tqdm import tqdm
 
 from agent.vision.augment import AugmentConfig, augment
+from agent.vision.cnn_detector import INPUT_MULTIPLE
 from agent.vision.export import OPSET
 from agent.vision.metrics import Report, frame_distance, match
 from agent.vision.refiner import CropConfig, RefinerInfo, box_to_crop, build_net, crop_patch
@@ -106,22 +107,22 @@ class AtFrameSize:
 
     def __call__(self, image: np.ndarray):  # noqa: ANN204
         h, w = image.shape[:2]
-        fits = w % 16 == 0 and h % 16 == 0  # agent.vision.cnn_detector.INPUT_MULTIPLE; else letterboxed
-        size = (w, h) if fits else None
+        fits = w % INPUT_MULTIPLE == 0 and h % INPUT_MULTIPLE == 0
+        size = (w, h) if fits else None  # None: the model's own size, letterboxed
         if size not in self.by_size:
             self.by_size[size] = self.make(size)
         return self.by_size[size]
 
 
-def mine_crops(detector, samples: list[Sample], cfg: RefineConfig) -> CropSet:
-    """Step 1 and 2 of the module docstring over ``samples``; ``detector``: a first stage, or an
-    ``AtFrameSize`` of them."""
+def mine_crops(stage1_at: AtFrameSize, samples: list[Sample], cfg: RefineConfig) -> CropSet:
+    """Step 1 and 2 of the module docstring over ``samples``, each mined by ``stage1_at``'s first
+    stage for its frame size."""
     out = CropSet()
     aug = AugmentConfig()
     for k, s in enumerate(tqdm(samples, desc="mining crops", mininterval=5)):
         rng = np.random.default_rng([cfg.seed, k, 31])
         base = s.load_rgb()
-        stage1 = detector(base) if isinstance(detector, AtFrameSize) else detector
+        stage1 = stage1_at(base)
         views = [(base, s.boxes_px)] + [augment(base, s.boxes_px, rng, aug) for _ in range(cfg.augmented_copies)]
         for img, truth in views:
             boxes, _, fitted, lb = stage1.candidates(img, cfg.mine_threshold, cfg.mine_candidates)
@@ -201,17 +202,15 @@ def fit(crops: np.ndarray, labels: np.ndarray, regs: np.ndarray, cfg: RefineConf
     return net.eval(), history
 
 
-def score_pipeline(detector, samples: list[Sample], thresholds: tuple[float, ...]) -> dict[float, Report]:
+def score_pipeline(pair_at: AtFrameSize, samples: list[Sample], thresholds: tuple[float, ...]) -> dict[float, Report]:
     """Both stages over ``samples`` at each refiner threshold: one full pass per threshold (about
     a minute for a few thousand validation frames, at training time only). A candidate's refined
     score does not depend on the threshold, but which box is kept does (a large candidate keeps the
-    first stage's threshold). ``detector``: the pair, or an ``AtFrameSize`` of pairs."""
+    first stage's threshold). ``pair_at``: both stages, for each frame size."""
     reports = {t: Report() for t in thresholds}
-    sized = detector if isinstance(detector, AtFrameSize) else None
     for s in tqdm(samples, desc="validating", mininterval=5):
         img = s.load_rgb()
-        if sized is not None:
-            detector = sized(img)
+        detector = pair_at(img)
         dets_by_t = {}
         for t in thresholds:
             detector.refiner_threshold = t
@@ -240,7 +239,7 @@ def export(net, path: Path, patch: int) -> None:  # noqa: ANN001
 def train_refiner(cfg: RefineConfig) -> dict:
     import torch
 
-    from agent.vision.cnn_detector import DEFAULT_WEIGHTS, CnnDetector, detector_pair
+    from agent.vision.cnn_detector import DEFAULT_WEIGHTS, CnnDetector, use_large_input_threshold
 
     torch.set_num_threads(cfg.threads)
     cfg.out.mkdir(parents=True, exist_ok=True)
@@ -277,8 +276,13 @@ def train_refiner(cfg: RefineConfig) -> dict:
     side = json.loads(src.with_suffix(".json").read_text()) if src.with_suffix(".json").exists() else {}
     side["refiner"] = "refiner.onnx"
     (cfg.out / "detector.json").write_text(json.dumps(side, indent=2) + "\n")
-    # each set at its frames' size with the first stage's threshold there, as the chase sets it
-    pair_at = AtFrameSize(lambda size: detector_pair(cfg.out, None if size == own_size else size)[0])
+    def pair_for(size: tuple[int, int] | None) -> CnnDetector:
+        """Both stages at a set's frame size, with the first stage's threshold there as the chase sets it."""
+        pair = CnnDetector(cfg.out, input_size=size)
+        use_large_input_threshold(pair)
+        return pair
+
+    pair_at = AtFrameSize(pair_for)
     thresholds = (0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6)
     reports = score_pipeline(pair_at, val_s, thresholds)
     table = {t: {"precision": rep.overall.precision, "recall": rep.overall.recall, "core_precision": rep.core.precision,
