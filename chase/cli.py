@@ -23,6 +23,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "fly": ("agent.fly", "fly a chaser policy against any MAVLink vehicle in real time"),
     "plots": ("agent.plots", "draw the paper's figures from a run folder"),
     "replay": ("chase.replay", "replay scripted intruder missions against a policy"),
+    "tally": ("chase.tally", "merge chunked evaluations into one summary; compare two, paired by episode"),
     "losses": ("chase.losses", "where a vision evaluation lost the intruder: occlusion, clutter, misses, close passes"),
 }
 
