@@ -51,6 +51,7 @@ def add_env_arguments(parser: argparse.ArgumentParser) -> None:
                    help="vision: do not turn the box filter's track by the camera's own rotation "
                         "(see agent/vision/ego_motion.py)")
     add_camera_pitch_argument(g)
+    add_level_box_argument(g)
     g.add_argument("--control-period", type=float, default=0.1, help="seconds of simulated time per step")
     g.add_argument("--action-scale", choices=("default", "paper"), default="default",
                    help="action limits: default (8/3/3 m/s, 90 deg/s) or paper (1 m/s, 1 rad/s)")
@@ -76,6 +77,30 @@ def add_camera_pitch_argument(parser: argparse.ArgumentParser | argparse._Argume
                         help="the camera's tilt up from the chaser's nose, deg (default 0: the paper's forward "
                              "camera). A SITL started for you mounts its camera so; with --connect give the "
                              "camera's own: the ground truth's field of view and the box filter's ego-motion use it")
+
+
+def add_level_box_argument(parser: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
+    """``--level-box``: the observation's box as a level camera would see it (``agent.level_box``)."""
+    parser.add_argument("--level-box", action="store_true",
+                        help="give the policy the box a camera held level would see (the chaser's roll and pitch "
+                             "taken out, agent.level_box); the reward and the logs keep the camera's own. A policy "
+                             "trained with it records it (default: off, the paper's body-fixed camera)")
+
+
+def box_frame_from_args(args: argparse.Namespace) -> str:
+    return "level" if getattr(args, "level_box", False) else "camera"
+
+
+def warn_on_box_frame(policy: object, box_frame: str) -> None:
+    """Log a warning when a trained policy's box frame (checkpoint ``box_frame``; "camera" when
+    absent) is not the one it is about to fly with."""
+    meta = getattr(policy, "metadata", None)
+    if not isinstance(meta, dict) or "action_scale" not in meta:
+        return
+    trained = str(meta.get("box_frame", "camera"))
+    if trained != box_frame:
+        log.warning("the policy was trained on boxes in the %s frame and flies with the %s frame (--level-box)",
+                    trained, box_frame)
 
 
 def add_approach_brake_argument(parser: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
@@ -175,6 +200,7 @@ def env_config_from_args(args: argparse.Namespace, url: str) -> EnvConfig:
         roi_zoom=args.roi_zoom,
         ego_motion=not args.no_ego_motion,
         camera_mount_pitch_deg=getattr(args, "camera_pitch", 0.0),
+        box_frame=box_frame_from_args(args),
         control_period_s=args.control_period,
         action_scale=ActionScale.preset(args.action_scale),
         altitude_floor=AltitudeFloor(min_m=args.min_altitude),

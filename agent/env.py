@@ -32,6 +32,7 @@ from agent.action import ACTION_DIM, ActionScale, AltitudeFloor, clip_action, sc
 from agent.boxsource import WEAK_THRESHOLD, BoxSource, TrackerSource, VisionSource
 from agent.frames import DEFAULT_JPEG_QUALITY
 from agent.kinematics import image_position, in_camera_view
+from agent.level_box import BOX_FRAMES, level_box
 from agent.observation import HISTORY, STEP_SIZE, ObservationBuilder, observation_bounds
 from agent.reward import EpisodeRewards, RewardConfig, align_error
 from agent.vehicle import MavlinkVehicle, Telemetry, VehicleConfig, VehicleError, VehicleTimeout
@@ -78,10 +79,15 @@ class EnvConfig:
     camera_mount_pitch_deg: float = 0.0
     camera_aspect: float = 4.0 / 3.0
     true_view_range_m: float = 40.0
+    # the observation's box: "camera" (the paper's, as the body-fixed camera sees it) or "level" (the
+    # chaser's roll and pitch taken out, agent.level_box); the reward and the logs use the camera's
+    box_frame: str = "camera"
 
     def __post_init__(self) -> None:
         if self.source not in ("tracker", "vision"):
             raise ValueError(f"source must be 'tracker' or 'vision', got {self.source!r}")
+        if self.box_frame not in BOX_FRAMES:
+            raise ValueError(f"box_frame must be one of {BOX_FRAMES}, got {self.box_frame!r}")
         if not 0.001 <= self.control_period_s <= 10:
             raise ValueError(f"control period must be in 1 ms..10 s, got {self.control_period_s}")
 
@@ -201,7 +207,7 @@ class ChaseEnv(gym.Env):
         if t.velocity_ned is None or t.attitude is None:
             raise VehicleError("no ATTITUDE/LOCAL_POSITION_NED from the chaser after reset")
         box = self.source.box()
-        self._obs = self.builder.reset(box, t.velocity_ned, t.yaw)
+        self._obs = self.builder.reset(self.observed_box(box), t.velocity_ned, t.yaw)
         return self._obs, self._info(box, self.relative_position(), None)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
@@ -238,7 +244,7 @@ class ChaseEnv(gym.Env):
         rel = self.relative_position()  # once a step: the reward, the distance and the true view share it
         outcome = self.rewards.step(box, _norm(rel))
         vel = t.velocity_ned if t.velocity_ned is not None else np.zeros(3)
-        self._obs = self.builder.step(box, vel, t.yaw if t.yaw is not None else 0.0)
+        self._obs = self.builder.step(self.observed_box(box), vel, t.yaw if t.yaw is not None else 0.0)
         failure = v.flight_problem()
         terminated = outcome.terminated or failure is not None
         truncated = outcome.truncated and not terminated
@@ -264,6 +270,14 @@ class ChaseEnv(gym.Env):
         self._next_tick = max(self._next_tick + self.config.control_period_s, now)
         v.pump(max(0.0, self._next_tick - now))
         v.check_link()
+
+    def observed_box(self, box: Any) -> Any:
+        """The box as the observation holds it (``box_frame``): the camera's, or the level camera's."""
+        cfg = self.config
+        if cfg.box_frame != "level":
+            return box
+        return level_box(box, self.vehicle.telemetry.attitude, hfov_deg=cfg.camera_hfov_deg,
+                         aspect=cfg.camera_aspect, mount_pitch_deg=cfg.camera_mount_pitch_deg)
 
     def distance_m(self) -> float | None:
         return _norm(self.relative_position())

@@ -26,6 +26,7 @@ from typing import Any
 from agent import mavlink_numbers as wc
 from agent.action import ActionScale, AltitudeFloor, min_altitude_arg, scale_action
 from agent.boxsource import TrackerSource, VisionSource
+from agent.level_box import level_box
 from agent.observation import ObservationBuilder
 from agent.vehicle import MavlinkVehicle, VehicleConfig, VehicleError, VehicleTimeout, mode_name
 from agent.vision_args import add_vision_arguments, box_filter_config, weak_threshold_or_none
@@ -59,13 +60,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="vision: do not turn the box filter's track by the camera's own rotation")
     parser.add_argument("--camera-hfov", type=float, default=90.0,
                         help="vision: the camera's horizontal field of view in degrees (ego-motion warp)")
-    from agent.config import (add_aim_offset_argument, add_approach_brake_argument, add_pid_gain_argument,
-                              add_search_argument, camera_pitch_arg)
+    from agent.config import (add_aim_offset_argument, add_approach_brake_argument, add_level_box_argument,
+                              add_pid_gain_argument, add_search_argument, camera_pitch_arg)
 
     parser.add_argument("--camera-pitch", "--camera-mount-pitch", dest="camera_mount_pitch", type=camera_pitch_arg,
                         default=0.0, metavar="DEG",
                         help="vision: degrees the camera is tilted up from the body's x axis (ego-motion warp; "
                              "the same as chase eval's --camera-pitch)")
+    add_level_box_argument(parser)
     parser.add_argument("--camera-sysid", type=int, default=None, help="camera's system id (default: the chaser's)")
     parser.add_argument("--camera-compid", type=int, default=wc.CAMERA_COMPID)
     parser.add_argument("--action-scale", choices=("default", "paper", "policy"), default="policy",
@@ -139,8 +141,8 @@ def _scale(args: argparse.Namespace, policy: Any) -> ActionScale:
 
 
 def run(args: argparse.Namespace) -> int:
-    from agent.config import (aim_offset_from_args, approach_brake_from_args, pid_gains_from_args,
-                              search_gains_from_args, warn_on_camera_pitch)
+    from agent.config import (aim_offset_from_args, approach_brake_from_args, box_frame_from_args, pid_gains_from_args,
+                              search_gains_from_args, warn_on_box_frame, warn_on_camera_pitch)
     from agent.policy import PolicyNotFound, load_policy
 
     try:
@@ -152,6 +154,7 @@ def run(args: argparse.Namespace) -> int:
         return EXIT_REFUSED
     scale = _scale(args, policy)
     warn_on_camera_pitch(policy, args.camera_mount_pitch)
+    warn_on_box_frame(policy, box_frame_from_args(args))
     vcfg = VehicleConfig(url=args.connect, sysid=args.sysid, intruder_sysid=args.intruder_sysid, lockstep=False,
                          heartbeat_timeout_s=args.heartbeat_timeout, arm_timeout_s=args.arm_timeout)
     try:
@@ -204,7 +207,13 @@ def chase(vehicle: MavlinkVehicle, source: Any, policy: Any, scale: ActionScale,
     t = vehicle.telemetry
     policy.reset()
     source.reset()
-    obs = builder.reset(source.box(), t.velocity_ned, t.yaw)
+
+    def observed(box: Any) -> Any:  # --level-box: the box a level camera would see (agent.level_box)
+        if not getattr(args, "level_box", False):
+            return box
+        return level_box(box, t.attitude, hfov_deg=args.camera_hfov, mount_pitch_deg=args.camera_mount_pitch)
+
+    obs = builder.reset(observed(source.box()), t.velocity_ned, t.yaw)
     period = args.control_period
     start = next_tick = time.monotonic()
     steps = seen = 0
@@ -226,7 +235,7 @@ def chase(vehicle: MavlinkVehicle, source: Any, policy: Any, scale: ActionScale,
             box = source.box()
             seen += box is not None
             steps += 1
-            obs = builder.step(box, t.velocity_ned, t.yaw)
+            obs = builder.step(observed(box), t.velocity_ned, t.yaw)
     except KeyboardInterrupt:
         log.info("interrupted")
     except VehicleTimeout as exc:

@@ -63,6 +63,7 @@ class ReplayConfig:
     detector: str | None = None
     camera_size: tuple[int, int] = VISION_CAMERA_SIZE  # frames, with the SITL started here: its resolution
     camera_pitch_deg: float = 0.0  # the camera's tilt up from the nose (the SITL's --camera-pitch)
+    level_box: bool = False  # --level-box: the policy sees the box a level camera would (agent.level_box)
     aim_offset: float = 0.0  # --aim-offset H (agent.aim_offset; 0: off)
     approach_brake: float = 0.0  # --approach-brake GAIN (agent.approach_brake; 0: off)
     search: str = "policy"  # --search policy|pid (agent.pid_search)
@@ -140,7 +141,7 @@ def load_replay_policy(cfg: ReplayConfig) -> tuple[Any, Any]:
     from agent.policy import PolicyNotFound
 
     # the options chase eval's loader reads (it also warns on a camera tilt the policy was not trained with)
-    options = argparse.Namespace(camera_pitch=cfg.camera_pitch_deg, aim_offset=cfg.aim_offset,
+    options = argparse.Namespace(camera_pitch=cfg.camera_pitch_deg, level_box=cfg.level_box, aim_offset=cfg.aim_offset,
                                  approach_brake=cfg.approach_brake, control_period=cfg.control_period_s,
                                  pid_gain=list(cfg.pid_gains), search=cfg.search)
     try:
@@ -208,6 +209,7 @@ def _env_config(prep: PreparedReplay, trained_scale: Any) -> Any:
                      camera_aspect=4.0 / 3.0 if cfg.connect or cfg.camera == "tracker"
                      else cfg.camera_size[0] / cfg.camera_size[1],
                      camera_mount_pitch_deg=cfg.camera_pitch_deg,
+                     box_frame="level" if cfg.level_box else "camera",
                      altitude_floor=AltitudeFloor(min_m=cfg.min_altitude_m), reward=reward)
 
 
@@ -315,7 +317,7 @@ def _finish_folder(prep: PreparedReplay, failure: str | None, wall_s: float, fra
                    extra={"wall_s": round(wall_s, 3),
                           "sim_to_wall": round(metrics["duration_s"] / wall_s, 3) if wall_s > 0 else None,
                           "camera_frames": frames_seen,
-                          "camera_pitch_deg": cfg.camera_pitch_deg,
+                          "camera_pitch_deg": cfg.camera_pitch_deg, "level_box": cfg.level_box,
                           "aim_offset": cfg.aim_offset, "approach_brake": cfg.approach_brake, "search": cfg.search,
                           "video": "camera frames" if frames_seen else "synthetic view (no camera frames)",
                           "tlog": AGENT_TLOG if cfg.connect else TLOG})
@@ -405,7 +407,7 @@ def run_all(cfg: ReplayConfig, names: list[str] | None = None) -> tuple[int, lis
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from agent.action import min_altitude_arg
     from agent.config import (add_aim_offset_argument, add_approach_brake_argument, add_camera_pitch_argument,
-                              add_pid_gain_argument, add_search_argument)
+                              add_level_box_argument, add_pid_gain_argument, add_search_argument)
 
     parser.add_argument("mission", nargs="?", default=None,
                         help="library mission name (see missions/) or a mission YAML file; omit with --all")
@@ -427,6 +429,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--min-altitude", type=min_altitude_arg, default=0.0, metavar="M",
                         help="never command the chaser below M metres above home (default 0: off)")
     add_camera_pitch_argument(parser)
+    add_level_box_argument(parser)
     add_aim_offset_argument(parser)
     add_approach_brake_argument(parser)
     add_search_argument(parser)
@@ -448,7 +451,7 @@ def config_from_args(args: argparse.Namespace) -> ReplayConfig:
                         realtime=args.realtime, camera=args.camera, duration_s=args.duration,
                         control_period_s=args.control_period, action_scale=args.action_scale,
                         min_altitude_m=args.min_altitude, detector=args.detector, camera_size=args.camera_size,
-                        camera_pitch_deg=args.camera_pitch, aim_offset=args.aim_offset,
+                        camera_pitch_deg=args.camera_pitch, level_box=args.level_box, aim_offset=args.aim_offset,
                         approach_brake=args.approach_brake, search=args.search, pid_gains=tuple(args.pid_gain),
                         instance=args.instance, connect=args.connect, sitl_args=list(args.sitl_arg),
                         video=not args.no_video, progress=not args.no_progress)

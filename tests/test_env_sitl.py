@@ -195,3 +195,39 @@ def test_a_tilted_camera_reaches_the_sitl_and_the_ground_truth(tmp_path) -> None
     # the box is the intruder's drawn outline, the truth its origin: a few pixels apart at most; a
     # 20 deg tilt left out of the truth would put them ~0.2 of the image height apart
     assert max(dy for _, dy in offsets) < 0.05 and max(dx for dx, _ in offsets) < 0.05
+
+
+def test_the_level_box_takes_the_chasers_pitch_out_of_the_observation(lockstep_env) -> None:
+    """``box_frame="level"`` (``--level-box``): while the chaser pitches to speed up and brake, the
+    observation's box stays where a level camera sees the intruder; the logged box is the camera's."""
+    import math
+
+    from agent.kinematics import image_position
+
+    env = lockstep_env
+    env.config.box_frame = "level"
+    try:
+        env.reset(options={"sim_seed": 4})
+        rows = []
+        for i in range(24):
+            forward = 1.0 if i < 12 else -1.0  # full speed ahead, then a hard brake: the nose down, then up
+            obs, _, term, trunc, info = env.step(np.array([forward, 0.0, 0.0, 0.0], np.float32))
+            t = env.vehicle.telemetry
+            rel = env.relative_position()
+            level_truth = image_position(rel, (0.0, 0.0, t.yaw)) if rel is not None else None
+            if info["box"] is not None and level_truth is not None and obs[-1][0] >= 0:
+                x0, y0, x1, y1 = (float(v) for v in obs[-1][0:4])
+                rows.append((math.degrees(t.attitude[1]), (y0 + y1) / 2, sum(info["box"][1::2]) / 2, level_truth[1]))
+            if term or trunc:
+                break
+    finally:
+        env.config.box_frame = "camera"
+    tilted = [r for r in rows if abs(r[0]) > 5.0]
+    assert len(tilted) >= 8, rows
+    assert {r[0] > 0 for r in tilted} == {True, False}  # nose down and nose up both flown
+    # the observation's box sits on the level camera's truth; the camera's own is pitched off it
+    # the observation's box sits on the level camera's truth (up to a tracker report's lag behind the
+    # attitude while the pitch swings 5 deg a step); the camera's own is pitched a quarter image off it
+    level_err = [abs(level - truth) for _, level, _, truth in tilted]
+    assert max(level_err) < 0.05 and sum(level_err) / len(level_err) < 0.025
+    assert max(abs(raw - truth) for _, _, raw, truth in tilted) > 0.15
