@@ -79,16 +79,25 @@ def add_camera_pitch_argument(parser: argparse.ArgumentParser | argparse._Argume
                              "camera's own: the ground truth's field of view and the box filter's ego-motion use it")
 
 
+level_hold_arg = bounded_float("level box hold pitch", -45.0, 45.0, unit="degrees")
+
+
 def add_level_box_argument(parser: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
-    """``--level-box``: the observation's box as a level camera would see it (``agent.level_box``)."""
-    parser.add_argument("--level-box", action="store_true",
-                        help="give the policy the box a camera held level would see (the chaser's roll and pitch "
-                             "taken out, agent.level_box); the reward and the logs keep the camera's own. A policy "
-                             "trained with it records it (default: off, the paper's body-fixed camera)")
+    """``--level-box [DOWN_DEG]``: the observation's box as a held camera would see it (``agent.level_box``)."""
+    parser.add_argument("--level-box", type=level_hold_arg, nargs="?", const=0.0, default=None, metavar="DOWN_DEG",
+                        help="give the policy the box a camera held level (or DOWN_DEG nose down, e.g. 6: the "
+                             "body's cruise attitude) would see: the chaser's roll and pitch taken out "
+                             "(agent.level_box); the reward and the logs keep the camera's own. A policy trained "
+                             "with it records it (default: off, the paper's body-fixed camera)")
 
 
 def box_frame_from_args(args: argparse.Namespace) -> str:
-    return "level" if getattr(args, "level_box", False) else "camera"
+    return "camera" if getattr(args, "level_box", None) is None else "level"
+
+
+def level_hold_from_args(args: argparse.Namespace) -> float:
+    hold = getattr(args, "level_box", None)
+    return 0.0 if hold is None else float(hold)
 
 
 def warn_on_box_frame(policy: object, box_frame: str) -> None:
@@ -201,6 +210,7 @@ def env_config_from_args(args: argparse.Namespace, url: str) -> EnvConfig:
         ego_motion=not args.no_ego_motion,
         camera_mount_pitch_deg=getattr(args, "camera_pitch", 0.0),
         box_frame=box_frame_from_args(args),
+        level_hold_down_deg=level_hold_from_args(args),
         control_period_s=args.control_period,
         action_scale=ActionScale.preset(args.action_scale),
         altitude_floor=AltitudeFloor(min_m=args.min_altitude),

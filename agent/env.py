@@ -82,6 +82,7 @@ class EnvConfig:
     # the observation's box: "camera" (the paper's, as the body-fixed camera sees it) or "level" (the
     # chaser's roll and pitch taken out, agent.level_box); the reward and the logs use the camera's
     box_frame: str = "camera"
+    level_hold_down_deg: float = 0.0  # "level": the held camera's pitch, degrees nose down (0: level)
 
     def __post_init__(self) -> None:
         if self.source not in ("tracker", "vision"):
@@ -277,7 +278,8 @@ class ChaseEnv(gym.Env):
         if cfg.box_frame != "level":
             return box
         return level_box(box, self.vehicle.telemetry.attitude, hfov_deg=cfg.camera_hfov_deg,
-                         aspect=cfg.camera_aspect, mount_pitch_deg=cfg.camera_mount_pitch_deg)
+                         aspect=cfg.camera_aspect, mount_pitch_deg=cfg.camera_mount_pitch_deg,
+                         hold_down_deg=cfg.level_hold_down_deg)
 
     def distance_m(self) -> float | None:
         return _norm(self.relative_position())

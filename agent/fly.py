@@ -59,7 +59,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-ego-motion", action="store_true",
                         help="vision: do not turn the box filter's track by the camera's own rotation")
     parser.add_argument("--camera-hfov", type=float, default=90.0,
-                        help="vision: the camera's horizontal field of view in degrees (ego-motion warp)")
+                        help="the camera's horizontal field of view in degrees (the vision path's ego-motion warp, --level-box)")
     from agent.config import (add_aim_offset_argument, add_approach_brake_argument, add_level_box_argument,
                               add_pid_gain_argument, add_search_argument, camera_pitch_arg)
 
@@ -208,10 +208,11 @@ def chase(vehicle: MavlinkVehicle, source: Any, policy: Any, scale: ActionScale,
     policy.reset()
     source.reset()
 
-    def observed(box: Any) -> Any:  # --level-box: the box a level camera would see (agent.level_box)
-        if not getattr(args, "level_box", False):
+    def observed(box: Any) -> Any:  # --level-box: the box a held camera would see (agent.level_box)
+        if getattr(args, "level_box", None) is None:
             return box
-        return level_box(box, t.attitude, hfov_deg=args.camera_hfov, mount_pitch_deg=args.camera_mount_pitch)
+        return level_box(box, t.attitude, hfov_deg=args.camera_hfov, mount_pitch_deg=args.camera_mount_pitch,
+                         hold_down_deg=args.level_box)
 
     obs = builder.reset(observed(source.box()), t.velocity_ned, t.yaw)
     period = args.control_period

@@ -8,8 +8,10 @@ leaves by the bottom edge: 12 of the 28 vision losses of episodes 151-500 left b
 
 ``level_box`` moves the box's centre to where the same line of sight would fall in the image of a
 camera on a gimbal that holds roll and pitch at zero (the mount tilt kept, the heading followed), as
-a gimballed camera or an FPV pilot's horizon would have it. Size is kept (it stands for the
-range). What it means for the policy: centring the level box holds the intruder on the chaser's
+a gimballed camera or an FPV pilot's horizon would have it; or held ``hold_down_deg`` nose down
+(``--level-box 6``: the body-fixed camera's attitude at cruise, so a centred box keeps the chaser
+the few degrees above the intruder that the paper's camera kept it, without the swing when it
+brakes). Size is kept (it stands for the range). What it means for the policy: centring the level box holds the intruder on the chaser's
 own horizon whatever its tilt. Only the observation changes: the reward, the loss of sight and
 everything logged stay those of the real, body-fixed image.
 
@@ -40,9 +42,11 @@ def _rotation_y(angle: float) -> np.ndarray:
 
 
 def level_point(u: float, v: float, roll: float, pitch: float, *, hfov_rad: float = math.radians(90.0),
-                aspect: float = 4.0 / 3.0, mount_pitch_rad: float = 0.0) -> tuple[float, float]:
-    """A normalised image point (0..1, y down) of the body-fixed camera -> the same ray in the level
-    camera's image, clamped to [0, 1] (a ray the level camera would not see keeps its side)."""
+                aspect: float = 4.0 / 3.0, mount_pitch_rad: float = 0.0,
+                hold_pitch_rad: float = 0.0) -> tuple[float, float]:
+    """A normalised image point (0..1, y down) of the body-fixed camera -> the same ray in the image
+    of the camera held at roll 0 and pitch ``hold_pitch_rad`` (0: level; negative: nose down),
+    clamped to [0, 1] (a ray that camera would not see keeps its side)."""
     tan_h = math.tan(hfov_rad / 2.0)
     tan_v = tan_h / aspect
     # the ray in camera axes (optical axis, right, down), then in the body's FRD (mount tilt up)
@@ -51,7 +55,8 @@ def level_point(u: float, v: float, roll: float, pitch: float, *, hfov_rad: floa
     ray_body = mount @ ray_cam
     # level heading frame from body: pitch about y after roll about x (ZYX Euler without the yaw)
     ray_level = _rotation_y(pitch) @ _rotation_x(roll) @ ray_body
-    ray = mount.T @ ray_level  # in the axes of a camera with the same tilt on a level body
+    # in the axes of a camera with the same tilt on a body held at the hold pitch
+    ray = mount.T @ _rotation_y(hold_pitch_rad).T @ ray_level
     forward, right, down = (float(x) for x in ray)
     if forward <= 1e-6:  # behind the level camera: push it to the edge it lies towards
         big = 1e6
@@ -63,9 +68,10 @@ def level_point(u: float, v: float, roll: float, pitch: float, *, hfov_rad: floa
 
 
 def level_box(box: Box | None, attitude: Sequence[float] | None, *, hfov_deg: float = 90.0,
-              aspect: float = 4.0 / 3.0, mount_pitch_deg: float = 0.0) -> Box | None:
-    """``box`` (normalised x0, y0, x1, y1) moved to the level camera's image; the same size. None
-    stays None, and with no (or a non-finite) attitude the box is returned as it is."""
+              aspect: float = 4.0 / 3.0, mount_pitch_deg: float = 0.0, hold_down_deg: float = 0.0) -> Box | None:
+    """``box`` (normalised x0, y0, x1, y1) moved to the image of the camera held level, or
+    ``hold_down_deg`` nose down; the same size. None stays None, and with no (or a non-finite)
+    attitude the box is returned as it is."""
     if box is None or attitude is None:
         return box
     roll, pitch = float(attitude[0]), float(attitude[1])
@@ -74,6 +80,6 @@ def level_box(box: Box | None, attitude: Sequence[float] | None, *, hfov_deg: fl
     x0, y0, x1, y1 = box
     cu, cv = 0.5 * (x0 + x1), 0.5 * (y0 + y1)
     lu, lv = level_point(cu, cv, roll, pitch, hfov_rad=math.radians(hfov_deg), aspect=aspect,
-                         mount_pitch_rad=math.radians(mount_pitch_deg))
+                         mount_pitch_rad=math.radians(mount_pitch_deg), hold_pitch_rad=-math.radians(hold_down_deg))
     du, dv = lu - cu, lv - cv
     return (x0 + du, y0 + dv, x1 + du, y1 + dv)

@@ -276,7 +276,7 @@ def run(args: argparse.Namespace) -> int:
     agent.metadata.update(
         action_scale=asdict(env_cfg.action_scale), reward=asdict(env_cfg.reward), source=args.source,
         control_period_s=args.control_period, seed=args.seed, camera_pitch_deg=env_cfg.camera_mount_pitch_deg,
-        box_frame=env_cfg.box_frame,
+        box_frame=env_cfg.box_frame, level_hold_down_deg=env_cfg.level_hold_down_deg,
     )
     (run_dir / "run.json").write_text(json.dumps({
         "command": shlex.join([Path(sys.argv[0]).name] + sys.argv[1:]), "resumed_at_episode": start_episode,

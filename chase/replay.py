@@ -63,7 +63,7 @@ class ReplayConfig:
     detector: str | None = None
     camera_size: tuple[int, int] = VISION_CAMERA_SIZE  # frames, with the SITL started here: its resolution
     camera_pitch_deg: float = 0.0  # the camera's tilt up from the nose (the SITL's --camera-pitch)
-    level_box: bool = False  # --level-box: the policy sees the box a level camera would (agent.level_box)
+    level_box: float | None = None  # --level-box [DOWN_DEG]: the box a held camera sees (agent.level_box; None: off)
     aim_offset: float = 0.0  # --aim-offset H (agent.aim_offset; 0: off)
     approach_brake: float = 0.0  # --approach-brake GAIN (agent.approach_brake; 0: off)
     search: str = "policy"  # --search policy|pid (agent.pid_search)
@@ -209,7 +209,8 @@ def _env_config(prep: PreparedReplay, trained_scale: Any) -> Any:
                      camera_aspect=4.0 / 3.0 if cfg.connect or cfg.camera == "tracker"
                      else cfg.camera_size[0] / cfg.camera_size[1],
                      camera_mount_pitch_deg=cfg.camera_pitch_deg,
-                     box_frame="level" if cfg.level_box else "camera",
+                     box_frame="camera" if cfg.level_box is None else "level",
+                     level_hold_down_deg=cfg.level_box or 0.0,
                      altitude_floor=AltitudeFloor(min_m=cfg.min_altitude_m), reward=reward)
 
 

@@ -50,3 +50,26 @@ def test_what_the_level_camera_would_not_see_keeps_its_side_and_nothing_breaks()
     assert level_box(box, None) == box and level_box(box, (math.nan, 0.0, 0.0)) == box
     with pytest.raises(ValueError, match="box_frame"):
         EnvConfig(box_frame="gimbal")
+
+
+def test_a_camera_held_at_the_bodys_own_pitch_sees_what_the_body_fixed_one_sees() -> None:
+    box = (0.3, 0.2, 0.4, 0.28)
+    held = level_box(box, (0.0, math.radians(-6.0), 0.3), hold_down_deg=6.0)
+    assert held == pytest.approx(box, abs=1e-12)
+    # braking, the nose 4 deg up: held 6 deg down, the box moves up the image (where it was at cruise)
+    up = level_box(box, (0.0, math.radians(4.0), 0.3), hold_down_deg=6.0)
+    assert up[1] < box[1] and up[3] - up[1] == pytest.approx(box[3] - box[1])
+
+
+def test_the_command_line_option() -> None:
+    import argparse
+
+    from agent.config import add_level_box_argument, box_frame_from_args, level_hold_from_args
+
+    parser = argparse.ArgumentParser()
+    add_level_box_argument(parser)
+    off, flag, held = (parser.parse_args(a) for a in ([], ["--level-box"], ["--level-box", "6"]))
+    assert [box_frame_from_args(a) for a in (off, flag, held)] == ["camera", "level", "level"]
+    assert [level_hold_from_args(a) for a in (off, flag, held)] == [0.0, 0.0, 6.0]
+    with pytest.raises(SystemExit):
+        parser.parse_args(["--level-box", "nan"])
