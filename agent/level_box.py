@@ -4,19 +4,22 @@ The paper's camera is fixed to the body. A multirotor tilts to move: at cruise t
 camera with it, points 5-20 deg down (median 6.5 deg in the vision chase's logs), so a box the
 policy centres puts the chaser above the intruder (the line of sight ran a median 5 deg downwards),
 and when the chaser then brakes and pitches up, the image swings up by as much and an intruder below
-leaves by the bottom edge: 12 of the 28 vision losses of episodes 151-500 left by the bottom.
+leaves by the bottom edge: 16 of the 28 vision losses of episodes 151-500 left by the top or the
+bottom (11 by the bottom).
 
 ``level_box`` moves the box's centre to where the same line of sight would fall in the image of a
 camera on a gimbal that holds roll and pitch at zero (the mount tilt kept, the heading followed), as
 a gimballed camera or an FPV pilot's horizon would have it; or held ``hold_down_deg`` nose down
 (``--level-box 6``: the body-fixed camera's attitude at cruise, so a centred box keeps the chaser
 the few degrees above the intruder that the paper's camera kept it, without the swing when it
-brakes). Size is kept (it stands for the range). What it means for the policy: centring the level box holds the intruder on the chaser's
-own horizon whatever its tilt. Only the observation changes: the reward, the loss of sight and
-everything logged stay those of the real, body-fixed image.
+brakes). Size is kept (it stands for the range). Centring the level box holds the intruder on the
+chaser's own horizon whatever its tilt. Only the observation changes: the reward, the loss of sight
+and everything logged stay those of the real, body-fixed image. Measured with the shipped policy
+(trained on the camera's boxes): fewer exits at the bottom, more close passes; off by default
+(README, "Also tried").
 
-The attitude is the chaser's latest ATTITUDE (or the frame's own, where the caller has it); camera
-geometry as in ``agent.kinematics`` (pinhole at the image centre, square pixels).
+The attitude is the chaser's latest ATTITUDE; camera geometry as in ``agent.kinematics`` (pinhole
+at the image centre, square pixels).
 """
 
 from __future__ import annotations
