@@ -100,11 +100,18 @@ def level_hold_from_args(args: argparse.Namespace) -> float:
     return 0.0 if hold is None else float(hold)
 
 
+def trained_metadata(policy: object) -> dict | None:
+    """A trained checkpoint's metadata (what ``chase train`` recorded), or None for a policy that
+    was never trained (the PID)."""
+    meta = getattr(policy, "metadata", None)
+    return meta if isinstance(meta, dict) and "action_scale" in meta else None
+
+
 def warn_on_box_frame(policy: object, box_frame: str) -> None:
     """Log a warning when a trained policy's box frame (checkpoint ``box_frame``; "camera" when
     absent) is not the one it is about to fly with."""
-    meta = getattr(policy, "metadata", None)
-    if not isinstance(meta, dict) or "action_scale" not in meta:
+    meta = trained_metadata(policy)
+    if meta is None:
         return
     trained = str(meta.get("box_frame", "camera"))
     if trained != box_frame:
@@ -156,8 +163,8 @@ approach_brake_gain_arg = bounded_float("approach brake gain", 0.0)
 def warn_on_camera_pitch(policy: object, camera_pitch_deg: float) -> None:
     """Log a warning when a trained policy's camera tilt (its checkpoint's ``camera_pitch_deg``;
     checkpoints without it were trained level) is not the one it is about to fly with."""
-    meta = getattr(policy, "metadata", None)
-    if not isinstance(meta, dict) or "action_scale" not in meta:  # not a trained checkpoint (the PID)
+    meta = trained_metadata(policy)
+    if meta is None:
         return
     trained = float(meta.get("camera_pitch_deg", 0.0))
     if abs(trained - camera_pitch_deg) > 0.5:

@@ -29,19 +29,11 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from agent.vision.ego_motion import matrix_from_euler
+
 Box = tuple[float, float, float, float]
 
 BOX_FRAMES = ("camera", "level")
-
-
-def _rotation_x(angle: float) -> np.ndarray:
-    c, s = math.cos(angle), math.sin(angle)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-
-
-def _rotation_y(angle: float) -> np.ndarray:
-    c, s = math.cos(angle), math.sin(angle)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
 
 
 def level_point(u: float, v: float, roll: float, pitch: float, *, hfov_rad: float = math.radians(90.0),
@@ -54,12 +46,12 @@ def level_point(u: float, v: float, roll: float, pitch: float, *, hfov_rad: floa
     tan_v = tan_h / aspect
     # the ray in camera axes (optical axis, right, down), then in the body's FRD (mount tilt up)
     ray_cam = np.array([1.0, (2.0 * u - 1.0) * tan_h, (2.0 * v - 1.0) * tan_v])
-    mount = _rotation_y(mount_pitch_rad)  # body from camera: a tilt up turns the axis about +y
+    mount = matrix_from_euler(0.0, mount_pitch_rad, 0.0)  # body from camera: a tilt up, as a nose up
     ray_body = mount @ ray_cam
-    # level heading frame from body: pitch about y after roll about x (ZYX Euler without the yaw)
-    ray_level = _rotation_y(pitch) @ _rotation_x(roll) @ ray_body
+    # level heading frame from body: the ZYX attitude without its yaw
+    ray_level = matrix_from_euler(roll, pitch, 0.0) @ ray_body
     # in the axes of a camera with the same tilt on a body held at the hold pitch
-    ray = mount.T @ _rotation_y(hold_pitch_rad).T @ ray_level
+    ray = mount.T @ matrix_from_euler(0.0, hold_pitch_rad, 0.0).T @ ray_level
     forward, right, down = (float(x) for x in ray)
     if forward <= 1e-6:  # behind the level camera: push it to the edge it lies towards
         big = 1e6

@@ -52,11 +52,6 @@ class Episode:
     total_reward: float
     steps: int
 
-    @property
-    def tracked_best(self) -> bool:
-        """By the truth where known, else by the policy's own box."""
-        return self.tracked if self.tracked_truth is None else self.tracked_truth
-
 
 def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
     """The Wilson score interval of a binomial proportion (sound near 0 and 1, unlike p +- z se)."""
@@ -152,19 +147,24 @@ def _ranges(numbers: list[int]) -> str:
     return ",".join(str(lo) if lo == hi else f"{lo}-{hi}" for lo, hi in runs)
 
 
+def _counted_tracked(ep: Episode, by_truth: bool) -> bool:
+    """Tracked by the truth when the whole set has it, else by the policy's own box."""
+    return bool(ep.tracked_truth) if by_truth else ep.tracked
+
+
 def summarise(episodes: dict[int, Episode]) -> dict[str, Any]:
     eps = list(episodes.values())
     n = len(eps)
     by_truth = all(e.tracked_truth is not None for e in eps)
-    tracked_best = sum(e.tracked_best for e in eps) if by_truth else sum(e.tracked for e in eps)
-    low, high = wilson_interval(tracked_best, n)
+    counted = sum(_counted_tracked(e, by_truth) for e in eps)
+    low, high = wilson_interval(counted, n)
     return {
         "episodes": n,
         "episode_list": _ranges(sorted(episodes)),
         "tracked": sum(e.tracked for e in eps),
-        "tracked_truth": sum(bool(e.tracked_truth) for e in eps) if by_truth else None,
+        "tracked_truth": counted if by_truth else None,
         "counted_by": "ground truth" if by_truth else "own box",
-        "tracked_fraction": tracked_best / n,
+        "tracked_fraction": counted / n,
         "tracked_wilson95": [low, high],
         "mean_true_in_view_fraction": _mean([e.true_in_view for e in eps]),
         "mean_in_view_fraction": _mean([e.in_view for e in eps]),
@@ -173,7 +173,7 @@ def summarise(episodes: dict[int, Episode]) -> dict[str, Any]:
         "collision_steps": sum(e.collision_steps for e in eps),
         "mean_total_reward": _mean([e.total_reward for e in eps]),
         "mean_steps": _mean([float(e.steps) for e in eps]),
-        "lost_episodes": [e.episode for e in eps if not (e.tracked_best if by_truth else e.tracked)],
+        "lost_episodes": [e.episode for e in eps if not _counted_tracked(e, by_truth)],
     }
 
 
@@ -183,12 +183,8 @@ def compare(a: dict[int, Episode], b: dict[int, Episode]) -> dict[str, Any]:
     if not common:
         raise TallyError("the two sets share no episode numbers: nothing to pair")
     by_truth = all(a[k].tracked_truth is not None and b[k].tracked_truth is not None for k in common)
-
-    def ok(ep: Episode) -> bool:
-        return ep.tracked_best if by_truth else ep.tracked
-
-    only_a = [k for k in common if ok(a[k]) and not ok(b[k])]
-    only_b = [k for k in common if ok(b[k]) and not ok(a[k])]
+    only_a = [k for k in common if _counted_tracked(a[k], by_truth) and not _counted_tracked(b[k], by_truth)]
+    only_b = [k for k in common if _counted_tracked(b[k], by_truth) and not _counted_tracked(a[k], by_truth)]
     diffs = [a[k].true_in_view - b[k].true_in_view for k in common
              if math.isfinite(a[k].true_in_view) and math.isfinite(b[k].true_in_view)]
     mean_diff = se = None
@@ -200,8 +196,8 @@ def compare(a: dict[int, Episode], b: dict[int, Episode]) -> dict[str, Any]:
     return {
         "paired_episodes": len(common),
         "counted_by": "ground truth" if by_truth else "own box",
-        "tracked_a": sum(ok(a[k]) for k in common),
-        "tracked_b": sum(ok(b[k]) for k in common),
+        "tracked_a": sum(_counted_tracked(a[k], by_truth) for k in common),
+        "tracked_b": sum(_counted_tracked(b[k], by_truth) for k in common),
         "only_a": only_a,
         "only_b": only_b,
         "sign_test_p": sign_test_p(len(only_a), len(only_b)),
