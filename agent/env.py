@@ -324,6 +324,7 @@ class ChaseEnv(gym.Env):
             "distance_m": _norm(rel),
             "chaser_position_ned": None if t is None or t.position_ned is None else t.position_ned.copy(),
             "intruder_position_ned": None if it is None or it.position_ned is None else it.position_ned.copy(),
+            "chaser_attitude": None if t is None or t.attitude is None else t.attitude.copy(),  # roll, pitch, yaw (rad)
             "true_box": None,  # the simulator does not publish the true box over MAVLink (yet)
         }
         if outcome is not None:

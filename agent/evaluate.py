@@ -139,6 +139,13 @@ def _box_columns(box: Any, true_centre: tuple[float, float] | None) -> dict[str,
     return out
 
 
+def _attitude_columns(attitude: Any) -> dict[str, float | None]:
+    """The step log's chaser_pitch_deg and chaser_yaw_deg (empty without an ATTITUDE yet)."""
+    if attitude is None:
+        return {"chaser_pitch_deg": None, "chaser_yaw_deg": None}
+    return {"chaser_pitch_deg": math.degrees(float(attitude[1])), "chaser_yaw_deg": math.degrees(float(attitude[2]))}
+
+
 def run_episode(env: Any, policy: Any, sim_seed: int, *, episode: int = 0, step_log: CsvLogger | None = None,
                 value_fn: Any = None, on_step: Any = None) -> EpisodeResult:
     """Fly ``policy`` greedily for one episode; ``value_fn(obs, act, rewards, bootstrap)`` for the value error.
@@ -185,6 +192,7 @@ def run_episode(env: Any, policy: Any, sim_seed: int, *, episode: int = 0, step_
                 "true_in_view": None if info.get("truly_in_view") is None else int(info["truly_in_view"]),
                 **_box_columns(info.get("box"), info.get("true_centre")),
                 **dict(zip(ACTION_COLUMNS, np.asarray(action, dtype=float).tolist())),
+                **_attitude_columns(info.get("chaser_attitude")),
             })
     res.lost = bool(info.get("lost"))
     res.failure = info.get("failure")

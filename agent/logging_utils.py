@@ -17,7 +17,8 @@ A run folder (``chase train --out RUN`` / ``chase eval --out RUN``) holds:
   intruder truly is in the image (true_cx, true_cy, same units; empty when behind the camera), so a
   box on clutter shows as a box far from the truth; then the normalised action flown on that step
   (act_forward, act_lateral, act_vertical: + forward / right / down, act_yaw: + clockwise; each in
-  [-1, 1], scaled by the run's action limits).
+  [-1, 1], scaled by the run's action limits); then the chaser's pitch (+ nose up) and heading
+  (0 north, + clockwise) in degrees, from its ATTITUDE, so a search after a loss can be read off.
 
 Empty cells mean "not available". Rows are flushed as written, so a killed run keeps its log, and a
 resumed run appends to it.
@@ -53,6 +54,7 @@ STEP_COLUMNS = (
     "in_view", "align", "track", "penalty", "reward", "distance_m", "true_in_view",
     "box_cx", "box_cy", "box_w", "true_cx", "true_cy",
     *ACTION_COLUMNS,
+    "chaser_pitch_deg", "chaser_yaw_deg",
 )
 
 

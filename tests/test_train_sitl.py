@@ -63,6 +63,12 @@ def test_eval_on_two_workers_equals_the_serial_eval(tmp_path) -> None:
     turns = [(yaw, bx) for yaw, bx, seen in zip(steps["act_yaw"], steps["box_cx"], steps["in_view"])
              if seen == 1.0 and abs(bx - 0.5) > 0.05]
     assert turns and all(yaw * (bx - 0.5) > 0 for yaw, bx in turns)
+    # ... and the chaser's attitude: the heading moves the way the yaw command turns it
+    moves = [(math.remainder(b - a, 360.0), cmd) for a, b, cmd, ea, eb in
+             zip(steps["chaser_yaw_deg"], steps["chaser_yaw_deg"][1:], steps["act_yaw"], steps["episode"],
+                 steps["episode"][1:]) if ea == eb and abs(cmd) > 0.3]
+    assert moves and sum(turn * cmd > 0 for turn, cmd in moves) > 0.8 * len(moves)
+    assert all(-45.0 < p < 45.0 for p in steps["chaser_pitch_deg"] if math.isfinite(p))
     assert main(["eval", "--connect", "udpin:127.0.0.1:1", *common, "--workers", "2"]) == 2
     # --only re-flies one episode of the seed, bit for bit as it flew among the others.
     only = tmp_path / "only.json"
