@@ -139,8 +139,9 @@ def add_search_argument(parser: argparse.ArgumentParser | argparse._ArgumentGrou
     parser.add_argument("--search", choices=("policy", "pid"), default="policy",
                         help="who flies once the intruder has left the view: the policy itself (default), or the "
                              "PID's search (hold the heading and climb / descend after a far box that left by the "
-                             "top / bottom, else turn towards the side it left by, and keep turning that way; "
-                             "--pid-gain tunes it; agent.pid_search)")
+                             "top / bottom, else turn towards the side it left by, and keep turning that way; a "
+                             "box lost mid-image stays with the policy for 2 s first; --pid-gain tunes it; "
+                             "agent.pid_search)")
 
 
 aim_offset_arg = bounded_float("aim offset", 0.0, 0.5, high_open=True, unit="image heights")

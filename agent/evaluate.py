@@ -460,6 +460,8 @@ def run(args: argparse.Namespace) -> int:
                    max_steps=steps, action_scale=asdict(cfg.action_scale), wall_s=wall,
                    steps_per_s=total_steps / wall if wall > 0 else None, endurance=endurance,
                    workers=args.workers if parallel else 1, search=getattr(args, "search", "policy"))
+    layers = {"approach_brake": getattr(args, "approach_brake", 0.0), "aim_offset": getattr(args, "aim_offset", 0.0)}
+    summary.update({k: v for k, v in layers.items() if v})  # the run-time layers flown, when any
     summary.update(detector_record)
     if getattr(args, "only", None) and not endurance:
         summary["only"] = [i + 1 for i in indices]

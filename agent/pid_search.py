@@ -14,12 +14,18 @@ on), all six (docs/policy.md, "The PID searching for the policy").
 
 ``PidSearch`` wraps a policy (``reset()``, ``act(stack)``): while the newest step of the stack has
 a box the wrapped policy acts; on a step without one, the PID's action is flown if the intruder
-left the view (the newest box still in the stack reached within ``exit_margin`` of an image edge)
-or the box has been gone for the whole stack. A box lost mid-image (the detector missed a frame, a
-crown hid the intruder) is left to the policy: the PID's search would turn away at once. The PID
-sees every step (its last side, last forward command and PID states follow the chase), so its
-search starts from what the chase was doing. The policy is unchanged: a run-time option
-(``--search pid``).
+left the view (the newest box still in the stack reached within ``exit_margin`` of an image edge).
+A box lost mid-image after a steady track (the detector missed, a crown hid the intruder) is left
+to the policy for ``mid_image_steps``: the intruder is still about where the box was, and the PID's
+search would turn away from it at once. After that, or with no box seen since the episode began,
+the PID searches. The PID sees every step (its last side, last forward command and PID states
+follow the chase), so its search starts from what the chase was doing. The policy is unchanged: a
+run-time option (``--search pid``).
+
+The mid-image hold (2026-12-24): before it, a loss mid-image went to the PID once the box had left
+the 5-step stack (0.5 s). On the vision path that spun the chaser away from intruders the detector
+had only missed (episode 159 of ``--seed 2026``: the box lost at 12 m, 12 deg right of the axis;
+the PID turned at full rate and swept the intruder out of the view, where the policy alone kept it).
 """
 
 from __future__ import annotations
@@ -40,32 +46,54 @@ from agent.policy_layer import PolicyLayer
 # 22 times in the last 45 steps; kept, none).
 SEARCH_MEMORY = {"vertical_exit_hold_steps": 15, "search_keep_direction": True}
 EXIT_MARGIN = 0.1  # a box whose edge came this near an image border (image fractions) left the view
+MID_IMAGE_STEPS = 20  # steps a box lost mid-image is left to the policy before the PID searches (2 s)
+STEADY_BOXES = 3  # boxes in the stack before a loss that make it a track lost, not a flicker
 
 
 class PidSearch(PolicyLayer):
     """``policy`` while the intruder is in view, the PID once it has left the view."""
 
-    def __init__(self, policy: Any, gains: PidGains | None = None, exit_margin: float = EXIT_MARGIN) -> None:
+    def __init__(self, policy: Any, gains: PidGains | None = None, exit_margin: float = EXIT_MARGIN,
+                 mid_image_steps: int = MID_IMAGE_STEPS) -> None:
         super().__init__(policy)
+        if mid_image_steps < 0:
+            raise ValueError(f"mid_image_steps must be >= 0, got {mid_image_steps}")
         self.pid = PidPolicy(gains)
         self.exit_margin = exit_margin
+        self.mid_image_steps = mid_image_steps
         self.search_steps = 0  # steps the PID's search was flown (this episode)
+        self._lost_steps = 0  # consecutive steps without a box
+        self._lost_mid_image = False  # this loss: a steady track's box vanished away from the edges
 
     def reset(self) -> None:
         super().reset()
         self.pid.reset()
         self.search_steps = 0
+        self._lost_steps = 0
+        self._lost_mid_image = False
 
     def act(self, obs_stack: np.ndarray) -> np.ndarray:
         searching = self.pid.act(obs_stack)  # every step: the PID's memory follows the chase
-        if not self._left_the_view(np.asarray(obs_stack, dtype=np.float32).reshape(-1, STEP_SIZE)):
+        if not self._searching(np.asarray(obs_stack, dtype=np.float32).reshape(-1, STEP_SIZE)):
             return np.asarray(self.policy.act(obs_stack), dtype=np.float32)
         self.search_steps += 1
         return np.asarray(searching, dtype=np.float32)
 
-    def _left_the_view(self, rows: np.ndarray) -> bool:
-        """No box now, and the newest one in the stack was at an image edge (or there is none)."""
+    def _searching(self, rows: np.ndarray) -> bool:
+        """No box now, and it left the view by an edge, or it vanished mid-image more than
+        ``mid_image_steps`` ago, or none has been seen."""
         if decode_box(rows[-1]) is not None:
+            self._lost_steps = 0
             return False
+        self._lost_steps += 1
+        if self._lost_steps == 1:
+            box = newest_earlier_box(rows)
+            steady = sum(decode_box(row) is not None for row in rows[:-1]) >= STEADY_BOXES
+            self._lost_mid_image = box is not None and steady and not self._at_edge(box)
+        if self._lost_mid_image:
+            return self._lost_steps > self.mid_image_steps
         box = newest_earlier_box(rows)
-        return box is None or min(box[0], box[1], 1.0 - box[2], 1.0 - box[3]) < self.exit_margin
+        return box is None or self._at_edge(box)
+
+    def _at_edge(self, box: tuple[float, float, float, float]) -> bool:
+        return min(box[0], box[1], 1.0 - box[2], 1.0 - box[3]) < self.exit_margin

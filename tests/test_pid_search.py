@@ -113,12 +113,30 @@ def test_the_search_option_parses() -> None:
         parser.parse_args(["--search", "spiral"])
 
 
-def test_a_box_lost_mid_image_is_left_to_the_policy_until_it_has_left_the_stack() -> None:
-    """A detector miss or a crown in front: the intruder is still where the box was, and the PID's
-    search would turn away from it; once no box is left in the stack, the PID searches."""
+def test_a_box_lost_mid_image_is_left_to_the_policy_for_mid_image_steps() -> None:
+    """A detector miss or a crown in front: the intruder is still about where the box was, and the
+    PID's search would turn away from it; after ``mid_image_steps`` without a box, the PID searches."""
     inner = _Constant((0.2, 0.0, 0.0, 0.05))
-    wrapped = PidSearch(inner)
+    wrapped = PidSearch(inner, mid_image_steps=6)
     missed = wrapped.act(_stack([CENTRED, CENTRED, CENTRED, CENTRED, None]))
     assert missed.tolist() == pytest.approx([0.2, 0.0, 0.0, 0.05]) and wrapped.search_steps == 0
+    for k in range(2, 7):  # the box has left the stack after step 5: still the policy's, to step 6
+        stack = _stack([CENTRED] * max(0, 5 - k) + [None] * min(5, k))
+        assert wrapped.act(stack).tolist() == pytest.approx([0.2, 0.0, 0.0, 0.05]), k
     gone = wrapped.act(_stack([None] * 5))
     assert wrapped.search_steps == 1 and abs(gone[3]) > 0.5
+    # a box back for one step ends the loss, but one box is a flicker, not a track lost mid-image:
+    # the policy flies while it is in the stack, the PID as soon as it has left
+    wrapped.act(_stack([None, None, None, None, CENTRED]))
+    assert wrapped.act(_stack([None, None, None, CENTRED, None])).tolist() == pytest.approx([0.2, 0.0, 0.0, 0.05])
+    wrapped.act(_stack([None] * 5))
+    assert wrapped.search_steps == 2
+
+
+def test_a_box_lost_by_an_edge_goes_to_the_pid_at_once_whatever_the_hold() -> None:
+    inner = _Constant((0.2, 0.0, 0.0, 0.05))
+    wrapped = PidSearch(inner, mid_image_steps=50)
+    wrapped.act(_stack([CENTRED, CENTRED, CENTRED, AT_RIGHT, None]))
+    assert wrapped.search_steps == 1 and inner.calls == 0
+    with pytest.raises(ValueError, match="mid_image_steps"):
+        PidSearch(inner, mid_image_steps=-1)
