@@ -62,14 +62,12 @@ class PidSearch(PolicyLayer):
         self.exit_margin = exit_margin
         self.mid_image_steps = mid_image_steps
         self.search_steps = 0  # steps the PID's search was flown (this episode)
-        self._lost_steps = 0  # consecutive steps without a box
         self._lost_mid_image = False  # this loss: a steady track's box vanished away from the edges
 
     def reset(self) -> None:
         super().reset()
         self.pid.reset()
         self.search_steps = 0
-        self._lost_steps = 0
         self._lost_mid_image = False
 
     def act(self, obs_stack: np.ndarray) -> np.ndarray:
@@ -81,18 +79,17 @@ class PidSearch(PolicyLayer):
 
     def _searching(self, rows: np.ndarray) -> bool:
         """No box now, and it left the view by an edge, or it vanished mid-image more than
-        ``mid_image_steps`` ago, or none has been seen."""
-        if decode_box(rows[-1]) is not None:
-            self._lost_steps = 0
+        ``mid_image_steps`` ago, or none has been seen. Called after the PID has seen this stack, so
+        its ``lost_steps`` counts this step."""
+        lost_steps = self.pid.lost_steps
+        if lost_steps == 0:
             return False
-        self._lost_steps += 1
-        if self._lost_steps == 1:
-            box = newest_earlier_box(rows)
+        box = newest_earlier_box(rows)
+        if lost_steps == 1:
             steady = sum(decode_box(row) is not None for row in rows[:-1]) >= STEADY_BOXES
             self._lost_mid_image = box is not None and steady and not self._at_edge(box)
         if self._lost_mid_image:
-            return self._lost_steps > self.mid_image_steps
-        box = newest_earlier_box(rows)
+            return lost_steps > self.mid_image_steps
         return box is None or self._at_edge(box)
 
     def _at_edge(self, box: tuple[float, float, float, float]) -> bool:
