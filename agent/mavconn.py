@@ -48,8 +48,31 @@ def connect(url: str, *, source_system: int = 255, source_component: int = 191) 
         raise OSError(f"cannot open MAVLink endpoint {url!r}: {exc}") from exc
     sock = getattr(conn, "port", None)
     if isinstance(sock, socket.socket):
-        try:
-            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
-        except OSError:  # a kernel cap (net.core.rmem_max) is not fatal
-            log.debug("could not raise SO_RCVBUF on %s", url)
+        raise_rcvbuf(sock, url)
     return conn
+
+
+def raise_rcvbuf(sock: socket.socket, what: str = "socket", size: int = RCVBUF_BYTES) -> int:
+    """Ask for a ``size`` receive buffer; returns what the kernel granted (it reports double).
+
+    A UDP datagram that arrives while the buffer is full is dropped without a word, and in lockstep
+    the span's COMMAND_ACK is the last datagram of a burst, so a small buffer loses exactly the
+    message the client waits for. SO_RCVBUF is capped by net.core.rmem_max (212 992 bytes on many
+    kernels); SO_RCVBUFFORCE passes the cap where the process may (root, CAP_NET_ADMIN).
+    """
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, size)
+    except OSError:
+        pass
+    granted = sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
+    force = getattr(socket, "SO_RCVBUFFORCE", None)
+    if granted < size and force is not None:
+        try:
+            sock.setsockopt(socket.SOL_SOCKET, force, size)
+            granted = sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
+        except OSError:
+            pass
+    if granted < size:
+        log.warning("receive buffer on %s is %d bytes (asked %d; net.core.rmem_max caps it): a long "
+                    "lockstep span may drop datagrams", what, granted, size)
+    return granted

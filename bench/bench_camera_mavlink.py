@@ -39,10 +39,12 @@ def delivered_fps(seconds: float, fps: float, instance: int) -> tuple[float, int
     from pymavlink import mavutil
 
     from agent.frames import FrameReceiver
+    from agent.mavconn import raise_rcvbuf
     from agent.mavlink_numbers import CMD_ADVANCE, CMD_RESET, WORLD_CONTROL_COMPID
 
     port = 14550 + 10 * instance
     mav = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255, dialect="ardupilotmega")
+    raise_rcvbuf(mav.port, "the bench GCS")
     proc = subprocess.Popen([sys.executable, "-m", "chase", "sitl", "-I", str(instance), "--lockstep", "--no-tlog",
                              "--no-tcp", "--camera", "frames", "--camera-fps", str(fps), "--wipe",
                              "--state-dir", f"/tmp/bench-camera-I{instance}"],

@@ -28,6 +28,7 @@ from pymavlink import mavutil  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from agent.mavconn import raise_rcvbuf  # noqa: E402
 from autopilot_bridge import world_control as wc  # noqa: E402
 from autopilot_bridge.mavlink.dialect import mavlink as M  # noqa: E402
 from flightsim.world import World, WorldConfig  # noqa: E402
@@ -86,6 +87,7 @@ def lockstep_rtf(sim_s: float, span_ms: int, instance: int, hz: float, telemetry
                                 env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{14550 + 10 * instance}", source_system=255,
                                          source_component=191, dialect="ardupilotmega")
+        raise_rcvbuf(gcs.port, "the bench GCS")
         try:
             if gcs.wait_heartbeat(timeout=30) is None:
                 raise RuntimeError("no heartbeat")

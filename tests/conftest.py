@@ -61,6 +61,11 @@ class SitlHarness:
         # The client socket exists before the SITL sends its first heartbeat.
         self.mav = mavutil.mavlink_connection(f"udpin:127.0.0.1:{14550 + 10 * self.instance}",
                                               source_system=255, source_component=190, dialect="ardupilotmega")
+        # An 8 s span at 20 Hz streams is ~400 datagrams ending in its ack, each charged ~1-2 kB of
+        # buffer by the kernel: a default 208 kB buffer drops the end when this thread falls behind.
+        from agent.mavconn import raise_rcvbuf
+
+        raise_rcvbuf(self.mav.port, f"the harness's udpin on instance {self.instance}")
         self.sitl = Sitl(self.config)
         self.stop_event = threading.Event()
         self.error: BaseException | None = None

@@ -23,6 +23,7 @@ import pytest
 os.environ["MAVLINK20"] = "1"
 from pymavlink import mavutil  # noqa: E402
 
+from agent.mavconn import raise_rcvbuf  # noqa: E402
 from autopilot_bridge import world_control as wc  # noqa: E402
 from autopilot_bridge.mavlink.dialect import MAVLink, mavlink  # noqa: E402
 
@@ -175,6 +176,7 @@ def test_fuzz_every_port(tmp_path) -> None:
                             stdout=logf, stderr=subprocess.STDOUT, env=env, cwd=str(tmp_path))
     gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{14550 + 10 * inst}", source_system=255,
                                      source_component=190, dialect="ardupilotmega")
+    raise_rcvbuf(gcs.port, "the fuzz GCS")
     extra = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     extra.bind(("127.0.0.1", extra_port))
     extra.settimeout(10)
