@@ -7,6 +7,7 @@ child process on instance ``-I N`` started and stopped around the run.
 from __future__ import annotations
 
 import argparse
+import math
 import contextlib
 import logging
 import tempfile
@@ -156,6 +157,18 @@ def aim_offset_from_args(args: argparse.Namespace) -> "AimOffsetConfig | None":
 
 
 camera_pitch_arg = bounded_float("camera pitch", -90.0, 90.0, unit="degrees")
+
+
+def aspect_arg(text: str) -> float:
+    """An image's width over its height: ``W:H`` (``16:9``) or one number (``1.777``), within 0.2..5."""
+    parts = text.split(":")
+    try:
+        value = float(parts[0]) / float(parts[1]) if len(parts) == 2 else float(text)
+    except (ValueError, ZeroDivisionError):
+        raise argparse.ArgumentTypeError(f"camera aspect: expected W:H (e.g. 16:9) or a number, got {text!r}") from None
+    if not (math.isfinite(value) and 0.2 <= value <= 5.0):
+        raise argparse.ArgumentTypeError(f"camera aspect must be within 0.2..5 (width over height), got {text}")
+    return value
 
 
 approach_brake_gain_arg = bounded_float("approach brake gain", 0.0)

@@ -61,13 +61,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--camera-hfov", type=float, default=90.0,
                         help="the camera's horizontal field of view in degrees (the vision path's ego-motion warp, --level-box)")
     from agent.config import (add_aim_offset_argument, add_approach_brake_argument, add_level_box_argument,
-                              add_pid_gain_argument, add_search_argument, camera_pitch_arg)
+                              add_pid_gain_argument, add_search_argument, aspect_arg, camera_pitch_arg)
 
     parser.add_argument("--camera-pitch", "--camera-mount-pitch", dest="camera_mount_pitch", type=camera_pitch_arg,
                         default=0.0, metavar="DEG",
                         help="vision: degrees the camera is tilted up from the body's x axis (ego-motion warp; "
                              "the same as chase eval's --camera-pitch)")
     add_level_box_argument(parser)
+    parser.add_argument("--camera-aspect", type=aspect_arg, default=4.0 / 3.0, metavar="W:H",
+                        help="--level-box with the tracker source: the camera's image width over height, "
+                             "e.g. 16:9 (default 4:3, the simulated camera's); with frames their own size is used")
     parser.add_argument("--camera-sysid", type=int, default=None, help="camera's system id (default: the chaser's)")
     parser.add_argument("--camera-compid", type=int, default=wc.CAMERA_COMPID)
     parser.add_argument("--action-scale", choices=("default", "paper", "policy"), default="policy",
@@ -211,8 +214,10 @@ def chase(vehicle: MavlinkVehicle, source: Any, policy: Any, scale: ActionScale,
     def observed(box: Any) -> Any:  # --level-box: the box a held camera would see (agent.level_box)
         if getattr(args, "level_box", None) is None:
             return box
-        return level_box(box, t.attitude, hfov_deg=args.camera_hfov, mount_pitch_deg=args.camera_mount_pitch,
-                         hold_down_deg=args.level_box)
+        frame = getattr(source, "last_frame", None)  # a normalised box needs the image's aspect to turn
+        aspect = frame.width / frame.height if frame is not None else getattr(args, "camera_aspect", 4.0 / 3.0)
+        return level_box(box, t.attitude, hfov_deg=args.camera_hfov, aspect=aspect,
+                         mount_pitch_deg=args.camera_mount_pitch, hold_down_deg=args.level_box)
 
     obs = builder.reset(observed(source.box()), t.velocity_ned, t.yaw)
     period = args.control_period

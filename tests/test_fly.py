@@ -103,3 +103,23 @@ def test_the_shipped_policy_flies_with_the_pid_searching(caplog) -> None:
     assert "the PID searching" in text and "the PID searched on" in text
     with pytest.raises(SystemExit):
         main(["fly", "--connect", f"udpin:127.0.0.1:{port}", "--search", "sweep"])
+
+
+def test_the_camera_aspect_parses_and_a_bad_one_is_refused_before_connecting(capsys) -> None:
+    from agent.config import aspect_arg
+
+    assert aspect_arg("16:9") == pytest.approx(16 / 9) and aspect_arg("1.5") == 1.5
+    for bad in ("16:0", "wide", "nan", "0.1"):
+        with pytest.raises(SystemExit) as exc:
+            _fly(_free_port(), "--level-box", "--camera-aspect", bad)
+        assert exc.value.code == 2
+        assert "camera aspect" in capsys.readouterr().err
+
+
+def test_fly_flies_with_the_level_box_of_a_16_9_tracker_camera() -> None:
+    port = _free_port()
+    fake = FakeCopter(port).start()
+    try:
+        assert _fly(port, "--level-box", "--camera-aspect", "16:9", "--duration", "0.5") == 0
+    finally:
+        fake.close()
