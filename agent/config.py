@@ -108,9 +108,9 @@ def trained_metadata(policy: object) -> dict | None:
     return meta if isinstance(meta, dict) and "action_scale" in meta else None
 
 
-def warn_on_box_frame(policy: object, box_frame: str) -> None:
+def warn_on_box_frame(policy: object, box_frame: str, hold_down_deg: float = 0.0) -> None:
     """Log a warning when a trained policy's box frame (checkpoint ``box_frame``; "camera" when
-    absent) is not the one it is about to fly with."""
+    absent), or its level box's hold pitch (``level_hold_down_deg``), is not what it is about to fly with."""
     meta = trained_metadata(policy)
     if meta is None:
         return
@@ -118,6 +118,11 @@ def warn_on_box_frame(policy: object, box_frame: str) -> None:
     if trained != box_frame:
         log.warning("the policy was trained on boxes in the %s frame and flies with the %s frame (--level-box)",
                     trained, box_frame)
+    elif box_frame == "level":
+        trained_hold = float(meta.get("level_hold_down_deg", 0.0) or 0.0)
+        if abs(trained_hold - hold_down_deg) > 1e-6:
+            log.warning("the policy was trained on level boxes held %g deg nose down and flies with %g "
+                        "(--level-box %g)", trained_hold, hold_down_deg, trained_hold)
 
 
 def add_approach_brake_argument(parser: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:

@@ -48,8 +48,8 @@ from agent import mavlink_numbers as wc
 from agent.action import ActionScale
 from agent.config import (add_aim_offset_argument, add_approach_brake_argument, add_env_arguments, add_search_argument,
                           aim_offset_from_args, box_frame_from_args, approach_brake_from_args, detector_problem, env_config_from_args,
-                          open_env, pid_gains_from_args, search_gains_from_args, warn_on_box_frame,
-                          warn_on_camera_pitch)
+                          level_hold_from_args, open_env, pid_gains_from_args, search_gains_from_args,
+                          warn_on_box_frame, warn_on_camera_pitch)
 from agent.env import EnvConfig
 from agent.logging_utils import (ACTION_COLUMNS, ENDURANCE_STEPS_CSV, EVAL_COLUMNS, EVAL_CSV, EVAL_STEPS_CSV,
                                  STEP_COLUMNS, CsvLogger)
@@ -276,7 +276,7 @@ def load_policy_and_settings(spec: str, args: argparse.Namespace) -> tuple[Any, 
                          approach_brake=approach_brake_from_args(args), aim_offset=aim_offset_from_args(args),
                          search_gains=search_gains_from_args(args))
     warn_on_camera_pitch(policy, getattr(args, "camera_pitch", 0.0))
-    warn_on_box_frame(policy, box_frame_from_args(args))
+    warn_on_box_frame(policy, box_frame_from_args(args), level_hold_from_args(args))
     meta = getattr(policy, "metadata", None) or {}
     scale = ActionScale(**meta["action_scale"]) if "action_scale" in meta else None
     return policy, scale

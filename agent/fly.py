@@ -144,8 +144,8 @@ def _scale(args: argparse.Namespace, policy: Any) -> ActionScale:
 
 
 def run(args: argparse.Namespace) -> int:
-    from agent.config import (aim_offset_from_args, approach_brake_from_args, box_frame_from_args, pid_gains_from_args,
-                              search_gains_from_args, warn_on_box_frame, warn_on_camera_pitch)
+    from agent.config import (aim_offset_from_args, approach_brake_from_args, box_frame_from_args, level_hold_from_args,
+                              pid_gains_from_args, search_gains_from_args, warn_on_box_frame, warn_on_camera_pitch)
     from agent.policy import PolicyNotFound, load_policy
 
     try:
@@ -157,7 +157,7 @@ def run(args: argparse.Namespace) -> int:
         return EXIT_REFUSED
     scale = _scale(args, policy)
     warn_on_camera_pitch(policy, args.camera_mount_pitch)
-    warn_on_box_frame(policy, box_frame_from_args(args))
+    warn_on_box_frame(policy, box_frame_from_args(args), level_hold_from_args(args))
     vcfg = VehicleConfig(url=args.connect, sysid=args.sysid, intruder_sysid=args.intruder_sysid, lockstep=False,
                          heartbeat_timeout_s=args.heartbeat_timeout, arm_timeout_s=args.arm_timeout)
     try:

@@ -73,3 +73,24 @@ def test_the_command_line_option() -> None:
     assert [level_hold_from_args(a) for a in (off, flag, held)] == [0.0, 0.0, 6.0]
     with pytest.raises(SystemExit):
         parser.parse_args(["--level-box", "nan"])
+
+
+class _Trained:
+    def __init__(self, **meta) -> None:
+        self.metadata = {"action_scale": {}, **meta}
+
+
+def test_a_policy_flown_in_another_box_frame_or_hold_pitch_is_warned_about(caplog) -> None:
+    import logging
+
+    from agent.config import warn_on_box_frame
+
+    with caplog.at_level(logging.WARNING, logger="agent.config"):
+        warn_on_box_frame(_Trained(), "camera")  # a checkpoint from before box_frame: the camera's
+        warn_on_box_frame(_Trained(box_frame="level", level_hold_down_deg=6.0), "level", 6.0)
+        warn_on_box_frame(object(), "level", 3.0)  # the PID: nothing trained to match
+        assert caplog.records == []
+        warn_on_box_frame(_Trained(), "level")
+        warn_on_box_frame(_Trained(box_frame="level", level_hold_down_deg=6.0), "level", 0.0)
+    messages = [r.getMessage() for r in caplog.records]
+    assert len(messages) == 2 and "camera frame" in messages[0] and "--level-box 6" in messages[1]
