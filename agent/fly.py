@@ -250,7 +250,8 @@ def chase(vehicle: MavlinkVehicle, source: Any, policy: Any, scale: ActionScale,
     finally:
         log.info("%d steps, intruder in view %.0f %% of them", steps, 100.0 * seen / max(steps, 1))
         if getattr(policy, "search_steps", None) is not None:
-            log.info("the PID searched on %d of them", policy.search_steps)
+            log.info("the PID searched on %d of them and coasted on a box lost mid-image on %d",
+                     policy.search_steps, getattr(policy, "coast_steps", 0))
     if code == 0:
         _on_exit(vehicle, args.on_exit)
     source.detach(vehicle)

@@ -15,10 +15,11 @@ on), all six (docs/policy.md, "The PID searching for the policy").
 ``PidSearch`` wraps a policy (``reset()``, ``act(stack)``): while the newest step of the stack has
 a box the wrapped policy acts; on a step without one, the PID's action is flown if the intruder
 left the view (the newest box still in the stack reached within ``exit_margin`` of an image edge).
-A box lost mid-image after a steady track (the detector missed, a crown hid the intruder) is left
-to the policy for ``mid_image_steps``: the intruder is still about where the box was, and the PID's
-search would turn away from it at once. After that, or with no box seen since the episode began,
-the PID searches. The PID sees every step (its last side, last forward command and PID states
+A box lost mid-image after a steady track (the detector missed, a crown hid the intruder) is
+coasted for ``mid_image_steps``: the PID servos on the box where it was last seen (heading, climb
+and speed as if it were still there), since the intruder is most likely still about there and
+both the PID's search and the policy's own turn away from it. After that, or with no box seen since
+the episode began, the PID searches. The PID sees every step (its last side, last forward command and PID states
 follow the chase), so its search starts from what the chase was doing. The policy is unchanged: a
 run-time option (``--search pid``).
 
@@ -26,6 +27,11 @@ The mid-image hold (2026-12-24): before it, a loss mid-image went to the PID onc
 the 5-step stack (0.5 s). On the vision path that spun the chaser away from intruders the detector
 had only missed (episode 159 of ``--seed 2026``: the box lost at 12 m, 12 deg right of the axis;
 the PID turned at full rate and swept the intruder out of the view, where the policy alone kept it).
+Coasting on the last box rather than handing the hold to the policy (2026-12-24, twenty-fourth
+session): in the vision endurance run of seed 1000 the detector missed a centred intruder at 8.7 m
+(step 9 994), the policy flew the hold with a full-rate left turn (yaw -0.56, -0.85, -0.95), the
+intruder drifted out of the right edge, and the run lost it by the truth; a servo on the last box
+(cx 0.47) would have turned at -0.04.
 """
 
 from __future__ import annotations
@@ -34,7 +40,7 @@ from typing import Any
 
 import numpy as np
 
-from agent.observation import STEP_SIZE, decode_box, newest_earlier_box
+from agent.observation import STEP_SIZE, decode_box
 from agent.pid import PidGains, PidPolicy
 from agent.policy_layer import PolicyLayer
 
@@ -48,34 +54,52 @@ SEARCH_MEMORY = {"vertical_exit_hold_steps": 15, "search_keep_direction": True}
 EXIT_MARGIN = 0.1  # a box whose edge came this near an image border (image fractions) left the view
 MID_IMAGE_STEPS = 20  # steps a box lost mid-image is left to the policy before the PID searches (2 s)
 STEADY_BOXES = 3  # boxes in the stack before a loss that make it a track lost, not a flicker
+# What flies a steady track lost mid-image for mid_image_steps: "coast" the PID servoing on the last
+# box seen, "policy" the wrapped policy (2026-12-24 morning: its own search turned away as often)
+HOLDS = ("coast", "policy")
 
 
 class PidSearch(PolicyLayer):
     """``policy`` while the intruder is in view, the PID once it has left the view."""
 
     def __init__(self, policy: Any, gains: PidGains | None = None, exit_margin: float = EXIT_MARGIN,
-                 mid_image_steps: int = MID_IMAGE_STEPS) -> None:
+                 mid_image_steps: int = MID_IMAGE_STEPS, mid_image_hold: str = "coast") -> None:
         super().__init__(policy)
         if mid_image_steps < 0:
             raise ValueError(f"mid_image_steps must be >= 0, got {mid_image_steps}")
+        if mid_image_hold not in HOLDS:
+            raise ValueError(f"mid_image_hold must be one of {HOLDS}, got {mid_image_hold!r}")
         self.pid = PidPolicy(gains)
+        self._coaster = PidPolicy(gains)  # servos on the last box seen; its memory is never read
         self.exit_margin = exit_margin
         self.mid_image_steps = mid_image_steps
+        self.mid_image_hold = mid_image_hold
         self.search_steps = 0  # steps the PID's search was flown (this episode)
+        self.coast_steps = 0  # steps flown on the last box seen, a steady track lost mid-image (this episode)
         self._lost_mid_image = False  # this loss: a steady track's box vanished away from the edges
+        self._last_box: tuple[float, float, float, float] | None = None  # this loss: where it was seen last
 
     def reset(self) -> None:
         super().reset()
         self.pid.reset()
+        self._coaster.reset()
         self.search_steps = 0
+        self.coast_steps = 0
         self._lost_mid_image = False
+        self._last_box = None
 
     def act(self, obs_stack: np.ndarray) -> np.ndarray:
         searching = self.pid.act(obs_stack)  # every step: the PID's memory follows the chase
-        if not self._searching(np.asarray(obs_stack, dtype=np.float32).reshape(-1, STEP_SIZE)):
-            return np.asarray(self.policy.act(obs_stack), dtype=np.float32)
-        self.search_steps += 1
-        return np.asarray(searching, dtype=np.float32)
+        rows = np.asarray(obs_stack, dtype=np.float32).reshape(-1, STEP_SIZE)
+        if self._searching(rows):
+            self.search_steps += 1
+            return np.asarray(searching, dtype=np.float32)
+        if self.pid.lost_steps and self._lost_mid_image and self.mid_image_hold == "coast":
+            self.coast_steps += 1
+            coasted = rows.copy()
+            coasted[-1, 0:4] = self._last_box
+            return np.asarray(self._coaster.act(coasted), dtype=np.float32)
+        return np.asarray(self.policy.act(obs_stack), dtype=np.float32)
 
     def _searching(self, rows: np.ndarray) -> bool:
         """No box now, and it left the view by an edge, or it vanished mid-image more than
@@ -84,13 +108,32 @@ class PidSearch(PolicyLayer):
         lost_steps = self.pid.lost_steps
         if lost_steps == 0:
             return False
-        box = newest_earlier_box(rows)
+        leaving = self._leaving(rows)
         if lost_steps == 1:
             steady = sum(decode_box(row) is not None for row in rows[:-1]) >= STEADY_BOXES
-            self._lost_mid_image = box is not None and steady and not self._at_edge(box)
+            self._lost_mid_image = steady and leaving is False
+            self._last_box = next((b for b in map(decode_box, rows[-2::-1]) if b is not None), None)
         if self._lost_mid_image:
             return lost_steps > self.mid_image_steps
-        return box is None or self._at_edge(box)
+        return leaving is not False
 
-    def _at_edge(self, box: tuple[float, float, float, float]) -> bool:
+    def _leaving(self, rows: np.ndarray) -> bool | None:
+        """Whether the newest earlier box left the view: at an edge, or where its step's motion
+        carries it to one by the next step (a close pass: an intruder passing 1.5 m above moved its
+        flat box up 0.11 of the image per step and was gone from mid-image one step later, tracker
+        episode 70 of ``--seed 2026``). None when no box is in the stack."""
+        boxes = [decode_box(row) for row in rows[:-1]]
+        newest = next((i for i in range(len(boxes) - 1, -1, -1) if boxes[i] is not None), None)
+        if newest is None:
+            return None
+        box = boxes[newest]
+        if self._at_edge(box):
+            return True
+        before = boxes[newest - 1] if newest > 0 else None
+        if before is None:
+            return False
+        ahead = tuple(2.0 * b - a for a, b in zip(before, box))
+        return self._at_edge(ahead)
+
+    def _at_edge(self, box: tuple[float, ...]) -> bool:
         return min(box[0], box[1], 1.0 - box[2], 1.0 - box[3]) < self.exit_margin

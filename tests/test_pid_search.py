@@ -113,24 +113,42 @@ def test_the_search_option_parses() -> None:
         parser.parse_args(["--search", "spiral"])
 
 
-def test_a_box_lost_mid_image_is_left_to_the_policy_for_mid_image_steps() -> None:
-    """A detector miss or a crown in front: the intruder is still about where the box was, and the
-    PID's search would turn away from it; after ``mid_image_steps`` without a box, the PID searches."""
-    inner = _Constant((0.2, 0.0, 0.0, 0.05))
+def test_a_box_lost_mid_image_is_coasted_on_for_mid_image_steps() -> None:
+    """A detector miss or a crown in front: the intruder is still about where the box was, and both
+    searches would turn away from it, so the PID servos on the last box seen; after
+    ``mid_image_steps`` without a box, the PID searches."""
+    inner = _Constant((0.2, 0.0, 0.0, -0.9))  # the policy would turn hard left
     wrapped = PidSearch(inner, mid_image_steps=6)
-    missed = wrapped.act(_stack([CENTRED, CENTRED, CENTRED, CENTRED, None]))
-    assert missed.tolist() == pytest.approx([0.2, 0.0, 0.0, 0.05]) and wrapped.search_steps == 0
-    for k in range(2, 7):  # the box has left the stack after step 5: still the policy's, to step 6
-        stack = _stack([CENTRED] * max(0, 5 - k) + [None] * min(5, k))
-        assert wrapped.act(stack).tolist() == pytest.approx([0.2, 0.0, 0.0, 0.05]), k
+    right = (0.575, 0.475, 0.625, 0.525)  # last seen right of centre (e_x = +0.2), far (perimeter 0.2)
+    servo = PidPolicy().act(_stack([right] * 5))
+    for k in range(1, 7):  # the box has left the stack after step 5: still coasted on, to step 6
+        stack = _stack([right] * max(0, 5 - k) + [None] * min(5, k))
+        assert wrapped.act(stack).tolist() == pytest.approx(servo.tolist()), k
+    assert inner.calls == 0 and wrapped.coast_steps == 6 and wrapped.search_steps == 0
+    assert servo[3] == pytest.approx(0.6 * 0.2, abs=1e-6) and servo[0] > 0  # towards the box, closing
     gone = wrapped.act(_stack([None] * 5))
     assert wrapped.search_steps == 1 and abs(gone[3]) > 0.5
     # a box back for one step ends the loss, but one box is a flicker, not a track lost mid-image:
     # the policy flies while it is in the stack, the PID as soon as it has left
     wrapped.act(_stack([None, None, None, None, CENTRED]))
-    assert wrapped.act(_stack([None, None, None, CENTRED, None])).tolist() == pytest.approx([0.2, 0.0, 0.0, 0.05])
+    assert wrapped.act(_stack([None, None, None, CENTRED, None])).tolist() == pytest.approx([0.2, 0.0, 0.0, -0.9])
     wrapped.act(_stack([None] * 5))
-    assert wrapped.search_steps == 2
+    assert wrapped.search_steps == 2 and wrapped.coast_steps == 6
+    wrapped.reset()
+    assert wrapped.coast_steps == 0 and wrapped.search_steps == 0
+
+
+def test_the_hold_can_be_left_to_the_policy_instead() -> None:
+    inner = _Constant((0.2, 0.0, 0.0, 0.05))
+    wrapped = PidSearch(inner, mid_image_steps=6, mid_image_hold="policy")
+    for k in range(1, 7):
+        stack = _stack([CENTRED] * max(0, 5 - k) + [None] * min(5, k))
+        assert wrapped.act(stack).tolist() == pytest.approx([0.2, 0.0, 0.0, 0.05]), k
+    assert wrapped.coast_steps == 0 and inner.calls == 6
+    wrapped.act(_stack([None] * 5))
+    assert wrapped.search_steps == 1
+    with pytest.raises(ValueError, match="mid_image_hold"):
+        PidSearch(inner, mid_image_hold="sweep")
 
 
 def test_a_box_lost_by_an_edge_goes_to_the_pid_at_once_whatever_the_hold() -> None:
@@ -140,3 +158,17 @@ def test_a_box_lost_by_an_edge_goes_to_the_pid_at_once_whatever_the_hold() -> No
     assert wrapped.search_steps == 1 and inner.calls == 0
     with pytest.raises(ValueError, match="mid_image_steps"):
         PidSearch(inner, mid_image_steps=-1)
+
+
+def test_a_box_moving_out_fast_is_an_exit_not_a_miss() -> None:
+    """Tracker episode 70: a flat box 0.16 below the top edge, moving up 0.11 per step, then gone.
+    Its motion carries it past the margin by the next step, so the PID searches at once; the same
+    box standing still is a miss and is coasted on."""
+    inner = _Constant((0.2, 0.0, 0.0, 0.05))
+    rising = [(0.37, 0.16 + 0.11 * k, 0.59, 0.24 + 0.11 * k) for k in (3, 2, 1, 0)]
+    wrapped = PidSearch(inner, mid_image_steps=50)
+    wrapped.act(_stack(rising + [None]))
+    assert wrapped.search_steps == 1 and inner.calls == 0
+    still = PidSearch(inner, mid_image_steps=50)
+    still.act(_stack([rising[-1]] * 4 + [None]))
+    assert still.search_steps == 0 and still.coast_steps == 1
