@@ -14,7 +14,8 @@ on), all six (docs/policy.md, "The PID searching for the policy").
 
 ``PidSearch`` wraps a policy (``reset()``, ``act(stack)``): while the newest step of the stack has
 a box the wrapped policy acts; on a step without one, the PID's action is flown if the intruder
-left the view (the newest box still in the stack reached within ``exit_margin`` of an image edge).
+left the view (the newest box still in the stack reached within ``exit_margin`` of an image edge,
+or its last step's motion carries it there by the next step).
 A box lost mid-image after a steady track (the detector missed, a crown hid the intruder) is
 coasted for ``mid_image_steps``: the PID servos on the box where it was last seen (heading, climb
 and speed as if it were still there), since the intruder is most likely still about there and
@@ -52,7 +53,7 @@ from agent.policy_layer import PolicyLayer
 # 22 times in the last 45 steps; kept, none).
 SEARCH_MEMORY = {"vertical_exit_hold_steps": 15, "search_keep_direction": True}
 EXIT_MARGIN = 0.1  # a box whose edge came this near an image border (image fractions) left the view
-MID_IMAGE_STEPS = 20  # steps a box lost mid-image is left to the policy before the PID searches (2 s)
+MID_IMAGE_STEPS = 20  # steps a steady box lost mid-image is held (coasted on) before the PID searches (2 s)
 STEADY_BOXES = 3  # boxes in the stack before a loss that make it a track lost, not a flicker
 # What flies a steady track lost mid-image for mid_image_steps: "coast" the PID servoing on the last
 # box seen, "policy" the wrapped policy (2026-12-24 morning: its own search turned away as often)
