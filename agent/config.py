@@ -7,9 +7,9 @@ child process on instance ``-I N`` started and stopped around the run.
 from __future__ import annotations
 
 import argparse
-import math
 import contextlib
 import logging
+import math
 import tempfile
 from pathlib import Path
 from typing import TYPE_CHECKING, Iterator

@@ -41,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-from agent.observation import STEP_SIZE, decode_box
+from agent.observation import STEP_SIZE, decode_box, newest_earlier_box
 from agent.pid import PidGains, PidPolicy
 from agent.policy_layer import PolicyLayer
 
@@ -113,7 +113,7 @@ class PidSearch(PolicyLayer):
         if lost_steps == 1:
             steady = sum(decode_box(row) is not None for row in rows[:-1]) >= STEADY_BOXES
             self._lost_mid_image = steady and leaving is False
-            self._last_box = next((b for b in map(decode_box, rows[-2::-1]) if b is not None), None)
+            self._last_box = newest_earlier_box(rows)
         if self._lost_mid_image:
             return lost_steps > self.mid_image_steps
         return leaving is not False
