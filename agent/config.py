@@ -146,7 +146,7 @@ def add_search_argument(parser: argparse.ArgumentParser | argparse._ArgumentGrou
                         help="who flies once the intruder has left the view: the policy itself (default), or the "
                              "PID's search (hold the heading and climb / descend after a far box that left by the "
                              "top / bottom, else turn towards the side it left by, and keep turning that way; a "
-                             "steady box lost mid-image is coasted on (the PID servoing on where it was) for 2 s first; --pid-gain tunes it; "
+                             "steady box lost mid-image stays with the policy for 2 s first; --pid-gain tunes it; "
                              "agent.pid_search)")
 
 

@@ -16,11 +16,11 @@ on), all six (docs/policy.md, "The PID searching for the policy").
 a box the wrapped policy acts; on a step without one, the PID's action is flown if the intruder
 left the view (the newest box still in the stack reached within ``exit_margin`` of an image edge,
 or its last step's motion carries it there by the next step).
-A box lost mid-image after a steady track (the detector missed, a crown hid the intruder) is
-coasted for ``mid_image_steps``: the PID servos on the box where it was last seen (heading, climb
-and speed as if it were still there), since the intruder is most likely still about there and
-both the PID's search and the policy's own turn away from it. After that, or with no box seen since
-the episode began, the PID searches. The PID sees every step (its last side, last forward command and PID states
+A box lost mid-image after a steady track (the detector missed, a crown hid the intruder) is left
+to the policy for ``mid_image_steps`` (or, ``mid_image_hold="coast"``, the PID servos on the box
+where it was last seen): the intruder is still about where the box was, and the PID's search would
+turn away from it at once. After that, or with no box seen since the episode began, the PID
+searches. The PID sees every step (its last side, last forward command and PID states
 follow the chase), so its search starts from what the chase was doing. The policy is unchanged: a
 run-time option (``--search pid``).
 
@@ -32,7 +32,8 @@ Coasting on the last box rather than handing the hold to the policy (2026-12-24,
 session): in the vision endurance run of seed 1000 the detector missed a centred intruder at 8.7 m
 (step 9 994), the policy flew the hold with a full-rate left turn (yaw -0.56, -0.85, -0.95), the
 intruder drifted out of the right edge, and the run lost it by the truth; a servo on the last box
-(cx 0.47) would have turned at -0.04.
+(cx 0.47) would have turned at -0.04. Over 200 vision episodes the coast tracked 2 fewer (HOLDS,
+below), so the policy keeps the hold by default.
 """
 
 from __future__ import annotations
@@ -53,18 +54,20 @@ from agent.policy_layer import PolicyLayer
 # 22 times in the last 45 steps; kept, none).
 SEARCH_MEMORY = {"vertical_exit_hold_steps": 15, "search_keep_direction": True}
 EXIT_MARGIN = 0.1  # a box whose edge came this near an image border (image fractions) left the view
-MID_IMAGE_STEPS = 20  # steps a steady box lost mid-image is held (coasted on) before the PID searches (2 s)
+MID_IMAGE_STEPS = 20  # steps a steady box lost mid-image is held before the PID searches (2 s)
 STEADY_BOXES = 3  # boxes in the stack before a loss that make it a track lost, not a flicker
-# What flies a steady track lost mid-image for mid_image_steps: "coast" the PID servoing on the last
-# box seen, "policy" the wrapped policy (2026-12-24 morning: its own search turned away as often)
-HOLDS = ("coast", "policy")
+# What flies a steady track lost mid-image for mid_image_steps: "policy" the wrapped policy, or
+# "coast" the PID servoing on the last box seen. Measured 2026-12-24 (vision, --seed 2026 151-350,
+# by the truth): coast 188/200 against the policy's 190 (3 / 5, sign p = 0.73; truly in view -0.6
+# points, se 0.3); tracker 1-200 195 against 196. Kept as an option, not the default.
+HOLDS = ("policy", "coast")
 
 
 class PidSearch(PolicyLayer):
     """``policy`` while the intruder is in view, the PID once it has left the view."""
 
     def __init__(self, policy: Any, gains: PidGains | None = None, exit_margin: float = EXIT_MARGIN,
-                 mid_image_steps: int = MID_IMAGE_STEPS, mid_image_hold: str = "coast") -> None:
+                 mid_image_steps: int = MID_IMAGE_STEPS, mid_image_hold: str = "policy") -> None:
         super().__init__(policy)
         if mid_image_steps < 0:
             raise ValueError(f"mid_image_steps must be >= 0, got {mid_image_steps}")

@@ -113,12 +113,12 @@ def test_the_search_option_parses() -> None:
         parser.parse_args(["--search", "spiral"])
 
 
-def test_a_box_lost_mid_image_is_coasted_on_for_mid_image_steps() -> None:
+def test_a_box_lost_mid_image_can_be_coasted_on_for_mid_image_steps() -> None:
     """A detector miss or a crown in front: the intruder is still about where the box was, and both
-    searches would turn away from it, so the PID servos on the last box seen; after
+    searches may turn away from it; with the coast the PID servos on the last box seen; after
     ``mid_image_steps`` without a box, the PID searches."""
     inner = _Constant((0.2, 0.0, 0.0, -0.9))  # the policy would turn hard left
-    wrapped = PidSearch(inner, mid_image_steps=6)
+    wrapped = PidSearch(inner, mid_image_steps=6, mid_image_hold="coast")
     right = (0.575, 0.475, 0.625, 0.525)  # last seen right of centre (e_x = +0.2), far (perimeter 0.2)
     servo = PidPolicy().act(_stack([right] * 5))
     for k in range(1, 7):  # the box has left the stack after step 5: still coasted on, to step 6
@@ -138,9 +138,9 @@ def test_a_box_lost_mid_image_is_coasted_on_for_mid_image_steps() -> None:
     assert wrapped.coast_steps == 0 and wrapped.search_steps == 0
 
 
-def test_the_hold_can_be_left_to_the_policy_instead() -> None:
+def test_by_default_the_hold_is_left_to_the_policy() -> None:
     inner = _Constant((0.2, 0.0, 0.0, 0.05))
-    wrapped = PidSearch(inner, mid_image_steps=6, mid_image_hold="policy")
+    wrapped = PidSearch(inner, mid_image_steps=6)
     for k in range(1, 7):
         stack = _stack([CENTRED] * max(0, 5 - k) + [None] * min(5, k))
         assert wrapped.act(stack).tolist() == pytest.approx([0.2, 0.0, 0.0, 0.05]), k
@@ -163,12 +163,12 @@ def test_a_box_lost_by_an_edge_goes_to_the_pid_at_once_whatever_the_hold() -> No
 def test_a_box_moving_out_fast_is_an_exit_not_a_miss() -> None:
     """Tracker episode 70: a flat box 0.16 below the top edge, moving up 0.11 per step, then gone.
     Its motion carries it past the margin by the next step, so the PID searches at once; the same
-    box standing still is a miss and is coasted on."""
+    box standing still is a miss and is held."""
     inner = _Constant((0.2, 0.0, 0.0, 0.05))
     rising = [(0.37, 0.16 + 0.11 * k, 0.59, 0.24 + 0.11 * k) for k in (3, 2, 1, 0)]
     wrapped = PidSearch(inner, mid_image_steps=50)
     wrapped.act(_stack(rising + [None]))
     assert wrapped.search_steps == 1 and inner.calls == 0
     still = PidSearch(inner, mid_image_steps=50)
-    still.act(_stack([rising[-1]] * 4 + [None]))
-    assert still.search_steps == 0 and still.coast_steps == 1
+    assert still.act(_stack([rising[-1]] * 4 + [None])).tolist() == pytest.approx([0.2, 0.0, 0.0, 0.05])
+    assert still.search_steps == 0
