@@ -250,8 +250,9 @@ def chase(vehicle: MavlinkVehicle, source: Any, policy: Any, scale: ActionScale,
     finally:
         log.info("%d steps, intruder in view %.0f %% of them", steps, 100.0 * seen / max(steps, 1))
         if getattr(policy, "search_steps", None) is not None:
-            log.info("the PID searched on %d of them and coasted on a box lost mid-image on %d",
-                     policy.search_steps, getattr(policy, "coast_steps", 0))
+            log.info("the PID searched on %d of them", policy.search_steps)
+            if getattr(policy, "coast_steps", 0):
+                log.info("and coasted on a box lost mid-image on %d", policy.coast_steps)
     if code == 0:
         _on_exit(vehicle, args.on_exit)
     source.detach(vehicle)

@@ -42,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from agent.observation import STEP_SIZE, decode_box, newest_earlier_box
+from agent.observation import STEP_SIZE, decode_box
 from agent.pid import PidGains, PidPolicy
 from agent.policy_layer import PolicyLayer
 
@@ -112,28 +112,25 @@ class PidSearch(PolicyLayer):
         lost_steps = self.pid.lost_steps
         if lost_steps == 0:
             return False
-        leaving = self._leaving(rows)
+        earlier = [decode_box(row) for row in rows[:-1]]  # each row decoded once per step
+        seen = [i for i, box in enumerate(earlier) if box is not None]
+        leaving = self._leaving(earlier, seen[-1]) if seen else None
         if lost_steps == 1:
-            steady = sum(decode_box(row) is not None for row in rows[:-1]) >= STEADY_BOXES
-            self._lost_mid_image = steady and leaving is False
-            self._last_box = newest_earlier_box(rows)
+            self._lost_mid_image = len(seen) >= STEADY_BOXES and leaving is False
+            self._last_box = earlier[seen[-1]] if seen else None
         if self._lost_mid_image:
             return lost_steps > self.mid_image_steps
         return leaving is not False
 
-    def _leaving(self, rows: np.ndarray) -> bool | None:
-        """Whether the newest earlier box left the view: at an edge, or where its step's motion
-        carries it to one by the next step (a close pass: an intruder passing 1.5 m above moved its
-        flat box up 0.11 of the image per step and was gone from mid-image one step later, tracker
-        episode 70 of ``--seed 2026``). None when no box is in the stack."""
-        boxes = [decode_box(row) for row in rows[:-1]]
-        newest = next((i for i in range(len(boxes) - 1, -1, -1) if boxes[i] is not None), None)
-        if newest is None:
-            return None
-        box = boxes[newest]
+    def _leaving(self, earlier: list, newest: int) -> bool:
+        """Whether the newest earlier box (``earlier[newest]``) left the view: at an edge, or where
+        its step's motion carries it to one by the next step (a close pass: an intruder passing 1.5 m
+        above moved its flat box up 0.11 of the image per step and was gone from mid-image one step
+        later, tracker episode 70 of ``--seed 2026``)."""
+        box = earlier[newest]
         if self._at_edge(box):
             return True
-        before = boxes[newest - 1] if newest > 0 else None
+        before = earlier[newest - 1] if newest > 0 else None
         if before is None:
             return False
         ahead = tuple(2.0 * b - a for a, b in zip(before, box))
