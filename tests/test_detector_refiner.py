@@ -106,8 +106,9 @@ def test_refiner_onnx_matches_its_torch_weights(refined_run) -> None:
     from agent.vision.refiner import build_net
 
     root, _, _ = refined_run
-    net = build_net()
-    net.load_state_dict(torch.load(root / "pair" / "refiner.pt", weights_only=True)["state_dict"])
+    checkpoint = torch.load(root / "pair" / "refiner.pt", weights_only=True)
+    net = build_net(checkpoint["patch"], checkpoint.get("width", 1.0))
+    net.load_state_dict(checkpoint["state_dict"])
     net.eval()
     rng = np.random.default_rng(0)
     crops = [rng.integers(0, 256, (PATCH, PATCH, 3), dtype=np.uint8) for _ in range(4)]
@@ -117,6 +118,17 @@ def test_refiner_onnx_matches_its_torch_weights(refined_run) -> None:
     refiner = BoxRefiner(root / "pair" / "refiner.onnx")
     out = refiner._forward(blob)
     assert np.abs(out - ref).max() < 1e-4
+
+
+def test_the_width_multiplier_scales_every_layer_and_keeps_the_output() -> None:
+    from agent.vision.refiner import build_net
+
+    base, wide = build_net(PATCH), build_net(PATCH, 1.5)
+    convs = [m.out_channels for m in base if isinstance(m, torch.nn.Conv2d)]
+    assert convs == [24, 32, 48, 48, 64]  # the shipped r4's layout at width 1
+    assert [m.out_channels for m in wide if isinstance(m, torch.nn.Conv2d)] == [36, 48, 72, 72, 96]
+    x = torch.zeros(2, 3, PATCH, PATCH)
+    assert base.eval()(x).shape == wide.eval()(x).shape == (2, 5)
 
 
 def test_a_missing_refiner_file_is_a_clear_error(tmp_path) -> None:

@@ -56,6 +56,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "validation F1's best)")
     r.add_argument("--patch", type=int, default=32, help="crop side the second stage sees, px (multiple of 8; default 32)")
     r.add_argument("--context", type=float, default=4.0, help="crop side / the candidate's longer side (default 4)")
+    r.add_argument("--width", type=float, default=1.0,
+                   help="channel multiplier of the second stage's network (default 1: ~200k parameters; "
+                        "the cost per crop grows with about its square)")
     r.add_argument("--export", type=Path, default=None,
                    help="also copy the pair here (e.g. agent/weights: detector.json then names refiner.onnx)")
 
@@ -140,9 +143,12 @@ def _refine(args: argparse.Namespace) -> int:
         raise SystemExit(f"chase detector refine: --patch must be a multiple of 8, got {args.patch}")
     if not args.context > 1.0:
         raise SystemExit(f"chase detector refine: --context must be > 1, got {args.context}")
+    if not 0.25 <= args.width <= 4.0:
+        raise SystemExit(f"chase detector refine: --width must be in 0.25..4, got {args.width}")
     cfg = RefineConfig(data=tuple(args.data), out=args.out, weights=args.weights, epochs=args.epochs, lr=args.lr,
                        seed=args.seed, threads=args.threads, max_train_images=args.max_train_images,
-                       crop=CropConfig(context=args.context, patch=args.patch), threshold=args.threshold)
+                       crop=CropConfig(context=args.context, patch=args.patch), threshold=args.threshold,
+                       width=args.width)
     summary = train_refiner(cfg)
     if args.export:
         export_pair(args.out, args.export)

@@ -92,17 +92,22 @@ def patches_blob(patches: list[np.ndarray]) -> np.ndarray:
     return np.stack(patches).transpose(0, 3, 1, 2).astype(np.float32) * np.float32(1.0 / 255.0)
 
 
-def build_net(patch: int = PATCH):  # noqa: ANN201 - torch imported lazily: inference needs only ONNX Runtime
+def build_net(patch: int = PATCH, width: float = 1.0):  # noqa: ANN201 - torch imported lazily: inference needs only ONNX Runtime
     """Plain 3x3 convolutions (dense ones are fast at these sizes on a CPU), 32 -> 16 -> 8 -> 4,
-    then a small MLP: ~3.5 M multiply-adds per crop (measured: 2 000 crops/s training on one core)."""
+    then a small MLP: ~3.5 M multiply-adds per crop at ``width`` 1 (measured: 2 000 crops/s training
+    on one core); ``width`` scales every layer's channels (the compute by about its square)."""
     from torch import nn
+
+    def ch(n: int) -> int:
+        return max(8, int(round(n * width / 4.0)) * 4)
 
     def block(cin: int, cout: int, stride: int) -> list:
         return [nn.Conv2d(cin, cout, 3, stride, 1, bias=False), nn.BatchNorm2d(cout), nn.ReLU(inplace=True)]
 
+    c1, c2, c3, c4, hidden = ch(24), ch(32), ch(48), ch(64), ch(128)
     return nn.Sequential(
-        *block(3, 24, 2), *block(24, 32, 1), *block(32, 48, 2), *block(48, 48, 1), *block(48, 64, 2),
-        nn.Flatten(), nn.Linear(64 * (patch // 8) ** 2, 128), nn.ReLU(inplace=True), nn.Linear(128, 5),
+        *block(3, c1, 2), *block(c1, c2, 1), *block(c2, c3, 2), *block(c3, c3, 1), *block(c3, c4, 2),
+        nn.Flatten(), nn.Linear(c4 * (patch // 8) ** 2, hidden), nn.ReLU(inplace=True), nn.Linear(hidden, 5),
     )
 
 

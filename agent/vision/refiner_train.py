@@ -55,6 +55,7 @@ class RefineConfig:
     jitter_center: float = 0.35  # of the box's longer side
     jitter_scale: tuple[float, float] = (0.6, 1.6)
     center_weight: float = 10.0  # L1 on the centre (crop units) against the log size
+    width: float = 1.0  # the network's channel multiplier (build_net)
     crop: CropConfig = field(default_factory=CropConfig)
     candidate_threshold: float = RefinerInfo.candidate_threshold  # written to refiner.json
     candidates: int = RefinerInfo.candidates
@@ -172,7 +173,7 @@ def fit(crops: np.ndarray, labels: np.ndarray, regs: np.ndarray, cfg: RefineConf
     import torch
 
     torch.manual_seed(cfg.seed)
-    net = build_net(cfg.crop.patch).to(memory_format=torch.channels_last)  # ~1.2x faster on CPU, measured
+    net = build_net(cfg.crop.patch, cfg.width).to(memory_format=torch.channels_last)  # ~1.2x faster on CPU, measured
     opt = torch.optim.AdamW(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     n = len(crops)
     steps = cfg.epochs * (n // cfg.batch)
@@ -270,7 +271,7 @@ def train_refiner(cfg: RefineConfig) -> dict:
         if src.with_suffix(suffix).exists():
             shutil.copyfile(src.with_suffix(suffix), cfg.out / f"detector{suffix}")
     export(net, cfg.out / "refiner.onnx", cfg.crop.patch)
-    torch.save({"state_dict": net.state_dict(), "patch": cfg.crop.patch}, cfg.out / "refiner.pt")
+    torch.save({"state_dict": net.state_dict(), "patch": cfg.crop.patch, "width": cfg.width}, cfg.out / "refiner.pt")
     info = RefinerInfo(crop=cfg.crop, candidate_threshold=cfg.candidate_threshold, candidates=cfg.candidates)
     (cfg.out / "refiner.json").write_text(json.dumps(info.to_dict(), indent=2) + "\n")
     side = json.loads(src.with_suffix(".json").read_text()) if src.with_suffix(".json").exists() else {}
@@ -294,7 +295,7 @@ def train_refiner(cfg: RefineConfig) -> dict:
                        candidates=cfg.candidates)
     (cfg.out / "refiner.json").write_text(json.dumps({**info.to_dict(), "trained_on": ",".join(map(str, cfg.data)),
                                                       "val_best_f1_threshold": best,
-                                                      "first_stage": str(src), "seed": cfg.seed, "epochs": cfg.epochs,
+                                                      "first_stage": str(src), "seed": cfg.seed, "epochs": cfg.epochs, "width": cfg.width,
                                                       "crops": len(x), "train_wall_s": round(train_s_wall, 1),
                                                       "val": {str(k): v for k, v in table.items()}}, indent=2) + "\n")
     summary = {"crops": len(x), "intruder_crops": int(y.sum()), "train_wall_s": train_s_wall, "history": history,
