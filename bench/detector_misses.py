@@ -36,8 +36,8 @@ from agent.vision.boxes import iou_matrix  # noqa: E402
 from agent.vision.cnn_detector import CnnDetector, parse_input_size, use_large_input_threshold  # noqa: E402
 from agent.vision.evaluate import load_samples  # noqa: E402
 from agent.vision.metrics import CORE_RANGE_M, frame_distance  # noqa: E402
+from agent.vision.refiner import combined_score  # noqa: E402
 
-log = logging.getLogger("detector_misses")
 PEAKS = 16
 PEAK_FLOOR = 0.05
 
@@ -70,7 +70,7 @@ def classify(det: CnnDetector, image: np.ndarray, truth: np.ndarray) -> dict:
         return {**row, "cause": cause}
     refined, prob = ref.refine(fitted, boxes[rank : rank + 1])
     row["second"] = float(prob[0])
-    row["combined"] = math.sqrt(s1 * row["second"])
+    row["combined"] = float(combined_score(s1, row["second"]))
     row["iou"] = float(iou_matrix(lb.to_image(refined.copy()), truth[None])[0, 0])
     if row["combined"] < det.refiner_threshold:
         return {**row, "cause": "scored under"}

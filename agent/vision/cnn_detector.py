@@ -15,7 +15,7 @@ import numpy as np
 from agent.vision import centernet_decode
 from agent.vision.boxes import Letterbox, image_blob, iou_matrix, letterbox, nms
 from agent.vision.onnx_runtime import ort_forward, resolve_backend
-from agent.vision.refiner import BoxRefiner
+from agent.vision.refiner import BoxRefiner, combined_score
 from agent.vision.types import Detection, validate_image
 
 log = logging.getLogger(__name__)
@@ -242,7 +242,7 @@ class CnnDetector:
             small = longest <= info.crop.max_box_px
             if small.any():
                 refined, probs = self.refiner.refine(fitted, boxes[small])
-                boxes[small], scores[small] = refined, np.sqrt(scores[small] * probs)
+                boxes[small], scores[small] = refined, combined_score(scores[small], probs)
                 if own:
                     own_threshold[small] = self.refiner_threshold
         strong = eligible & (scores >= own_threshold)

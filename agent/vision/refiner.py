@@ -92,6 +92,12 @@ def patches_blob(patches: list[np.ndarray]) -> np.ndarray:
     return np.stack(patches).transpose(0, 3, 1, 2).astype(np.float32) * np.float32(1.0 / 255.0)
 
 
+def combined_score(first: np.ndarray | float, second: np.ndarray | float) -> np.ndarray | float:
+    """A refined candidate's score: the geometric mean of the two stages' probabilities (they err on
+    different candidates; held out, the mean separates intruder from clutter best, MODEL_CARD)."""
+    return np.sqrt(np.multiply(first, second))
+
+
 def build_net(patch: int = PATCH, width: float = 1.0):  # noqa: ANN201 - torch imported lazily: inference needs only ONNX Runtime
     """Plain 3x3 convolutions (dense ones are fast at these sizes on a CPU), 32 -> 16 -> 8 -> 4,
     then a small MLP: ~3.5 M multiply-adds per crop at ``width`` 1 (measured: 2 000 crops/s training
