@@ -16,7 +16,7 @@ brakes). Size is kept (it stands for the range). Centring the level box holds th
 chaser's own horizon whatever its tilt. Only the observation changes: the reward, the loss of sight
 and everything logged stay those of the real, body-fixed image. Measured with the shipped policy
 (trained on the camera's boxes): fewer exits at the bottom, more close passes; off by default
-(README, "Also tried").
+(docs/results-log.md, "Also tried").
 
 The attitude is the chaser's latest ATTITUDE; camera geometry as in ``agent.kinematics`` (pinhole
 at the image centre, square pixels).

@@ -10,7 +10,7 @@ from agent.settings_arg import apply_settings, bounded_float, parse_setting
 
 # The camera a vision run asks of a SITL it starts, and the detector's input for it. Against 320x240
 # (the camera's own default and the size the detector was trained at), episodes 1-30 of
-# `chase eval --source vision --seed 2026` went from 6 to 16 tracked by the truth (README).
+# `chase eval --source vision --seed 2026` went from 6 to 16 tracked by the truth (docs/results-log.md).
 VISION_CAMERA_SIZE = (640, 480)
 # The low threshold of the box filter's second association (0: off).
 DEFAULT_WEAK_THRESHOLD = WEAK_THRESHOLD or 0.0

@@ -10,7 +10,7 @@ chain: start with probability --miss, go on with 0.5, ~2-frame bursts) and adds 
 Raw = the detector's best box per frame; filtered = BoxFilter's output. The truth is the dataset's
 label (the box of the intruder's visible pixels), so the detector is scored as it was trained.
 
---motion pixel (the default, the figures in the README since 2026-12-13): the intruder drifts
+--motion pixel (the default, the figures in docs/results-log.md since 2026-12-13): the intruder drifts
 smoothly across the image while the camera barely turns. --motion turning: a chase's view, the
 intruder wandering in bearing near the chaser's height (a smooth random bearing rate, ~0.5 rad/s)
 and the chaser yawing after it as a 10 Hz controller would, with noise: what the ego-motion warp is for.
