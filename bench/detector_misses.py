@@ -13,7 +13,7 @@ of the truth's) and the frame gets one cause:
   probability is printed: a low one on a plainly visible intruder is the second stage's miss);
 - ``boxed loosely``: scored high enough, but the box's IoU with the tight label is under 0.5;
 - ``large, first stage under``: a candidate too long to be refined whose first-stage score is under
-  its threshold.
+  its threshold (refiner.json ``large_box_threshold``, else the first stage's own).
 
 What it prints is what MODEL_CARD.md ("What limits it", item 8) reports. Figures, not assertions.
 """
@@ -65,7 +65,8 @@ def classify(det: CnnDetector, image: np.ndarray, truth: np.ndarray) -> dict:
         return {**row, "cause": "ranked out"}
     if ref is None or longest > ref.info.crop.max_box_px:
         row["iou"] = float(iou_matrix(in_image[rank : rank + 1], truth[None])[0, 0])
-        cause = "large, first stage under" if s1 < det.score_threshold else "boxed loosely" if row["iou"] < 0.5 \
+        large = det.score_threshold if det.large_box_threshold is None or ref is None else det.large_box_threshold
+        cause = "large, first stage under" if s1 < large else "boxed loosely" if row["iou"] < 0.5 \
             else "beaten by another box"
         return {**row, "cause": cause}
     refined, prob = ref.refine(fitted, boxes[rank : rank + 1])

@@ -83,6 +83,7 @@ def test_refine_writes_a_pair_that_loads_and_runs(refined_run, tmp_path) -> None
     assert info["score_threshold"] == summary["threshold"] and summary["crops"] > 0
     det = CnnDetector(pair)
     assert det.refiner is not None and det.refiner_threshold == info["score_threshold"]
+    assert info["large_box_threshold"] == RefineConfig.large_box_threshold == det.large_box_threshold
     assert CnnDetector(pair, refiner=False).refiner is None
     assert describe(pair) == {"detector": str(pair / "detector.onnx"), "refiner": str(pair / "refiner.onnx")}
     rgb = np.zeros((240, 320, 3), np.uint8)

@@ -95,3 +95,60 @@ def test_shipped_detector_finds_the_intruder_in_held_out_renders() -> None:
                 misses.append((seed, round(distance, 1), box, [dd.box_px for dd in dets]))
     assert tried == 36
     assert found >= 34, f"found {found}/{tried}; misses: {misses}"
+
+
+def _near_view(det: CnnDetector, seed: int = 920_001):
+    """A rendered frame of an unhidden intruder 1.2-2 m away whose best first-stage candidate is too
+    long for the second stage, and that candidate's (box, score)."""
+    from flightsim.render.renderer import ChaseRenderer, occluded_share
+    from flightsim.render.scene import SceneConfig
+    from flightsim.render.views import ViewConfig, intruder_at_pixel, intruder_attitude, sample_chaser
+
+    renderer = ChaseRenderer(SceneConfig(seed=seed))
+    cam, rng = renderer.camera, np.random.default_rng(seed)
+    for _ in range(40):
+        chaser = sample_chaser(rng, renderer.scene, ViewConfig())
+        u, v = rng.uniform(0.35, 0.65) * cam.width, rng.uniform(0.35, 0.65) * cam.height
+        intruder = intruder_at_pixel(cam, chaser, u, v, rng.uniform(1.2, 2.0), intruder_attitude(rng))
+        n, e, d = intruder.position_ned
+        if d > renderer.terrain_height(n, e) - 0.5:
+            continue
+        drawn, visible = renderer.intruder_pixels(chaser, intruder, 0.0)
+        if occluded_share(drawn, visible) > 0.1:
+            continue
+        rgb = renderer.render(chaser, intruder, 0.0).rgb
+        boxes, scores, _, _ = det.candidates(rgb, 0.05, 4)
+        if len(boxes) and max(boxes[0, 2] - boxes[0, 0], boxes[0, 3] - boxes[0, 1]) > det.refiner.info.crop.max_box_px:
+            return rgb, boxes[0], float(scores[0])
+    raise AssertionError("no near view with a long first-stage candidate in 40 tries")
+
+
+def test_a_candidate_too_long_to_refine_needs_the_large_box_threshold() -> None:
+    det = CnnDetector()
+    shipped = json.loads((DEFAULT_WEIGHTS.parent / "refiner.json").read_text())["large_box_threshold"]
+    assert det.large_box_threshold == shipped and shipped < det.score_threshold
+    rgb, box, score = _near_view(det)
+
+    def returned(threshold: float) -> bool:
+        det.large_box_threshold = threshold
+        return any(np.allclose(d.box_px, box, atol=1e-3) for d in det.detect(rgb, max_detections=3))
+
+    # the first stage's own box and score, kept or dropped by the large-box threshold alone
+    assert returned(score - 1e-3) and not returned(score + 1e-3)
+    # one threshold asked for applies to every candidate, the long ones included
+    det.large_box_threshold = 0.0
+    kept = det.detect(rgb, score_threshold=score + 1e-3, max_detections=3)
+    assert not any(np.allclose(d.box_px, box, atol=1e-3) for d in kept)
+    assert CnnDetector(score_threshold=0.5).large_box_threshold is None
+
+
+def test_both_detectors_of_the_vision_pair_use_the_large_box_threshold() -> None:
+    from agent.vision.cnn_detector import detector_pair
+
+    main, near = detector_pair(None, (640, 480))
+    assert near is not None and main.large_box_threshold is not None
+    assert near.large_box_threshold == main.large_box_threshold
+    # the first stage's own threshold at 640x480 is the large-input one; the long candidates' is not
+    assert main.score_threshold == 0.5 and main.large_box_threshold < main.score_threshold
+    main, near = detector_pair(None, (640, 480), score_threshold=0.45)
+    assert main.large_box_threshold is None and near.large_box_threshold is None

@@ -185,17 +185,21 @@ def test_detector_eval_writes_the_json_keys_and_takes_an_input_size(data, tmp_pa
     from chase.cli import main
 
     from agent.vision.cnn_detector import DEFAULT_WEIGHTS, LARGE_INPUT_SCORE_THRESHOLD, ModelInfo
+    from agent.vision.refiner import RefinerInfo
 
     tuned = ModelInfo.load(DEFAULT_WEIGHTS).score_threshold
     # above the model's size the first stage runs at the vision chase's threshold unless told
-    cases = (([], [320, 240], tuned), (["--input", "640x480"], [640, 480], LARGE_INPUT_SCORE_THRESHOLD),
-             (["--input", "640x480", "--score-threshold", "0.3"], [640, 480], 0.3))
-    for extra, size, threshold in cases:
+    large = RefinerInfo.load(DEFAULT_WEIGHTS.parent / "refiner.json").large_box_threshold
+    # the long candidates' own threshold holds unless one threshold is asked for
+    cases = (([], [320, 240], tuned, large), (["--input", "640x480"], [640, 480], LARGE_INPUT_SCORE_THRESHOLD, large),
+             (["--input", "640x480", "--score-threshold", "0.3"], [640, 480], 0.3, None))
+    for extra, size, threshold, large_threshold in cases:
         out = tmp_path / f"eval{size[0]}.json"
         assert main(["detector", "eval", "--data", str(data), "--fps-seconds", "0", "--json", str(out), *extra]) == 0
         report = json.loads(out.read_text())
         assert {"precision", "recall", "mean_iou", "fps", "by_distance"} <= set(report)
         assert report["input_size"] == size and report["score_threshold"] == threshold
+        assert report["large_box_threshold"] == large_threshold
     with pytest.raises(SystemExit, match="multiple of 16"):
         main(["detector", "eval", "--data", str(data), "--input", "650x480"])
 

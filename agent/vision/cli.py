@@ -54,6 +54,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     r.add_argument("--threshold", type=score_threshold_arg, default=None, metavar="T",
                    help="the refined score a small candidate needs, written to refiner.json (default: the "
                         "validation F1's best)")
+    r.add_argument("--large-box-threshold", type=score_threshold_arg, default=0.3, metavar="T",
+                   help="the first-stage score a candidate too long to refine needs, written to refiner.json "
+                        "(default 0.3, the shipped pair's; 0.4 at 320x240 and 0.5 at 640x480 was the rule before "
+                        "2026-12-24)")
     r.add_argument("--patch", type=int, default=32, help="crop side the second stage sees, px (multiple of 8; default 32)")
     r.add_argument("--context", type=float, default=4.0, help="crop side / the candidate's longer side (default 4)")
     r.add_argument("--width", type=float, default=1.0,
@@ -148,7 +152,7 @@ def _refine(args: argparse.Namespace) -> int:
     cfg = RefineConfig(data=tuple(args.data), out=args.out, weights=args.weights, epochs=args.epochs, lr=args.lr,
                        seed=args.seed, threads=args.threads, max_train_images=args.max_train_images,
                        crop=CropConfig(context=args.context, patch=args.patch), threshold=args.threshold,
-                       width=args.width)
+                       width=args.width, large_box_threshold=args.large_box_threshold)
     summary = train_refiner(cfg)
     if args.export:
         export_pair(args.out, args.export)
@@ -224,6 +228,7 @@ def _eval(args: argparse.Namespace) -> int:
     report["refiner"] = None if refiner is None else str(refiner.path)
     report["score_threshold"] = getattr(det, "score_threshold", None)  # the first stage's (a YOLO model's own)
     report["refiner_threshold"] = getattr(det, "refiner_threshold", None)
+    report["large_box_threshold"] = getattr(det, "large_box_threshold", None)
     if args.fps_seconds > 0:
         report["fps"], report["fps_cpu"] = measure_fps(det, [s.load_rgb() for s in samples[:50]], args.fps_seconds)
     else:

@@ -140,6 +140,9 @@ class CnnDetector:
             self.refiner = BoxRefiner(refiner, threads)
         self.refiner_threshold = None if self.refiner is None else (
             self.refiner.info.score_threshold if score_threshold is None else float(score_threshold))
+        # a candidate too long to refine: the refiner's rule for it, unless one threshold is asked for
+        self.large_box_threshold = None if self.refiner is None or score_threshold is not None else (
+            self.refiner.info.large_box_threshold)
 
     def preprocess(self, image: np.ndarray) -> tuple[np.ndarray, Letterbox]:
         fitted, lb = letterbox(image, self.info.width, self.info.height)
@@ -217,7 +220,8 @@ class CnnDetector:
         small one is re-boxed by the refiner and scored by the geometric mean of the two stages'
         probabilities (they err on different candidates: held out, the mean tells intruder from
         clutter with AUC 0.998 against 0.987 and 0.997 for either alone) and needs the refiner's
-        threshold; a large one keeps the first stage's box, score and threshold."""
+        threshold; a large one keeps the first stage's box and score, and needs the refiner's
+        ``large_box_threshold`` (None: the first stage's threshold)."""
         if not own:
             low = float(extra_threshold)
         else:
@@ -245,6 +249,8 @@ class CnnDetector:
                 boxes[small], scores[small] = refined, combined_score(scores[small], probs)
                 if own:
                     own_threshold[small] = self.refiner_threshold
+            if own and self.large_box_threshold is not None:
+                own_threshold[~small] = self.large_box_threshold
         strong = eligible & (scores >= own_threshold)
         weak = ~strong & (scores >= low) if extra_threshold is not None else np.zeros(len(boxes), bool)
         # NMS among the strong, then among the weak with those over a kept strong box dropped: a
@@ -295,7 +301,7 @@ def _load_torch(pt_path: Path):
 
 # At a larger input than the model's own, the tuned threshold lets more clutter through (held-out
 # chase views at 640x480: 10 false alarms in 61 empty frames at 0.40, 3 at 0.50), and in the vision
-# chase 0.50 tracked 16 of 30 episodes by the truth against 12 at 0.40 (README).
+# chase 0.50 tracked 16 of 30 episodes by the truth against 12 at 0.40 (docs/results-log.md).
 LARGE_INPUT_SCORE_THRESHOLD = 0.5
 
 
@@ -314,7 +320,8 @@ def detector_pair(weights: str | Path | None = None, input_size: tuple[int, int]
     model's near input (``ModelInfo.near_input``, else the size it was trained at), the same weights
     at the near input for near intruders (``VisionSource.near_detector``), else None.
     ``score_threshold`` None: the model's own, or ``LARGE_INPUT_SCORE_THRESHOLD`` when run above the
-    size it was trained at; both detectors use the same one. ``refiner``: the second stage the
+    size it was trained at; both detectors use the same one, and the same threshold for candidates
+    too long to refine (the refiner's ``large_box_threshold``). ``refiner``: the second stage the
     weights' detector.json names (if any) in both."""
     main = CnnDetector(weights, input_size=input_size, score_threshold=score_threshold, refiner=refiner)
     own = ModelInfo.load(main.path)
@@ -323,5 +330,8 @@ def detector_pair(weights: str | Path | None = None, input_size: tuple[int, int]
         use_large_input_threshold(main)
     if main.info.width * main.info.height <= near_size[0] * near_size[1]:
         return main, None
-    return main, CnnDetector(main.path, input_size=near_size, score_threshold=main.score_threshold,
-                             refiner=refiner and main.refiner is not None)
+    near = CnnDetector(main.path, input_size=near_size, score_threshold=main.score_threshold,
+                       refiner=refiner and main.refiner is not None)
+    # the near detector sees the intruder large: its candidates are mostly too long to refine
+    near.large_box_threshold = main.large_box_threshold
+    return main, near

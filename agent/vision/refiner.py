@@ -125,16 +125,22 @@ class RefinerInfo:
     score_threshold: float = 0.5
     candidate_threshold: float = 0.1  # first-stage score a peak needs to be looked at again
     candidates: int = 3  # first-stage peaks looked at per frame
+    # first-stage score a candidate too long to refine (> crop.max_box_px) needs; None: the first
+    # stage's own threshold. Lower than it because the first stage alone was tuned against the small
+    # clutter the second stage now vets, and large candidates are near intruders far more often
+    large_box_threshold: float | None = None
 
     @classmethod
     def load(cls, path: Path) -> RefinerInfo:
         data = json.loads(path.read_text())
         crop = CropConfig(**data.get("crop", {}))
-        return cls(crop=crop, **{k: data[k] for k in ("score_threshold", "candidate_threshold", "candidates") if k in data})
+        keys = ("score_threshold", "candidate_threshold", "candidates", "large_box_threshold")
+        return cls(crop=crop, **{k: data[k] for k in keys if k in data})
 
     def to_dict(self) -> dict:
         return {"crop": self.crop.to_dict(), "score_threshold": self.score_threshold,
-                "candidate_threshold": self.candidate_threshold, "candidates": self.candidates}
+                "candidate_threshold": self.candidate_threshold, "candidates": self.candidates,
+                "large_box_threshold": self.large_box_threshold}
 
 
 class BoxRefiner:

@@ -61,6 +61,9 @@ class RefineConfig:
     candidates: int = RefinerInfo.candidates
     max_train_images: int | None = None
     threshold: float | None = None  # written to refiner.json (None: the validation F1's best)
+    # written to refiner.json: the first-stage score a candidate too long to refine needs (None: the
+    # first stage's own threshold); 0.3 was chosen for the shipped pair on tuning seeds (MODEL_CARD)
+    large_box_threshold: float | None = 0.3
 
 
 def label_crop(cx: float, cy: float, side: float, truth: np.ndarray) -> np.ndarray | None:
@@ -272,7 +275,8 @@ def train_refiner(cfg: RefineConfig) -> dict:
             shutil.copyfile(src.with_suffix(suffix), cfg.out / f"detector{suffix}")
     export(net, cfg.out / "refiner.onnx", cfg.crop.patch)
     torch.save({"state_dict": net.state_dict(), "patch": cfg.crop.patch, "width": cfg.width}, cfg.out / "refiner.pt")
-    info = RefinerInfo(crop=cfg.crop, candidate_threshold=cfg.candidate_threshold, candidates=cfg.candidates)
+    info = RefinerInfo(crop=cfg.crop, candidate_threshold=cfg.candidate_threshold, candidates=cfg.candidates,
+                       large_box_threshold=cfg.large_box_threshold)
     (cfg.out / "refiner.json").write_text(json.dumps(info.to_dict(), indent=2) + "\n")
     side = json.loads(src.with_suffix(".json").read_text()) if src.with_suffix(".json").exists() else {}
     side["refiner"] = "refiner.onnx"
@@ -292,7 +296,7 @@ def train_refiner(cfg: RefineConfig) -> dict:
                / max(table[t]["precision"] + table[t]["recall"], 1e-9))
     written = best if cfg.threshold is None else float(cfg.threshold)
     info = RefinerInfo(crop=cfg.crop, score_threshold=written, candidate_threshold=cfg.candidate_threshold,
-                       candidates=cfg.candidates)
+                       candidates=cfg.candidates, large_box_threshold=cfg.large_box_threshold)
     (cfg.out / "refiner.json").write_text(json.dumps({**info.to_dict(), "trained_on": ",".join(map(str, cfg.data)),
                                                       "val_best_f1_threshold": best,
                                                       "first_stage": str(src), "seed": cfg.seed, "epochs": cfg.epochs, "width": cfg.width,
