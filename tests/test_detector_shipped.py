@@ -125,9 +125,12 @@ def _near_view(det: CnnDetector, seed: int = 920_001):
 
 def test_a_candidate_too_long_to_refine_needs_the_large_box_threshold() -> None:
     det = CnnDetector()
-    shipped = json.loads((DEFAULT_WEIGHTS.parent / "refiner.json").read_text())["large_box_threshold"]
-    assert det.large_box_threshold == shipped and shipped < det.score_threshold
+    shipped = json.loads((DEFAULT_WEIGHTS.parent / "refiner.json").read_text()).get("large_box_threshold")
+    assert det.large_box_threshold == shipped  # null in the shipped pair: the first stage's own threshold
     rgb, box, score = _near_view(det)
+    det.large_box_threshold = None
+    on_own = any(np.allclose(d.box_px, box, atol=1e-3) for d in det.detect(rgb, max_detections=3))
+    assert on_own == (score >= det.score_threshold)
 
     def returned(threshold: float) -> bool:
         det.large_box_threshold = threshold
@@ -142,13 +145,20 @@ def test_a_candidate_too_long_to_refine_needs_the_large_box_threshold() -> None:
     assert CnnDetector(score_threshold=0.5).large_box_threshold is None
 
 
-def test_both_detectors_of_the_vision_pair_use_the_large_box_threshold() -> None:
+def test_both_detectors_of_the_vision_pair_use_the_large_box_threshold(tmp_path) -> None:
+    import shutil
+
     from agent.vision.cnn_detector import detector_pair
 
-    main, near = detector_pair(None, (640, 480))
-    assert near is not None and main.large_box_threshold is not None
-    assert near.large_box_threshold == main.large_box_threshold
+    weights = tmp_path / "weights"
+    shutil.copytree(DEFAULT_WEIGHTS.parent, weights)
+    side = weights / "refiner.json"
+    side.write_text(json.dumps({**json.loads(side.read_text()), "large_box_threshold": 0.3}))
+    main, near = detector_pair(weights, (640, 480))
+    assert near is not None and main.large_box_threshold == near.large_box_threshold == 0.3
     # the first stage's own threshold at 640x480 is the large-input one; the long candidates' is not
-    assert main.score_threshold == 0.5 and main.large_box_threshold < main.score_threshold
-    main, near = detector_pair(None, (640, 480), score_threshold=0.45)
+    assert main.score_threshold == 0.5 and near.score_threshold == 0.5
+    main, near = detector_pair(weights, (640, 480), score_threshold=0.45)  # one threshold for every candidate
+    assert main.large_box_threshold is None and near.large_box_threshold is None
+    main, near = detector_pair(None, (640, 480))  # the shipped pair: the rule before
     assert main.large_box_threshold is None and near.large_box_threshold is None

@@ -192,7 +192,8 @@ def test_detector_eval_writes_the_json_keys_and_takes_an_input_size(data, tmp_pa
     large = RefinerInfo.load(DEFAULT_WEIGHTS.parent / "refiner.json").large_box_threshold
     # the long candidates' own threshold holds unless one threshold is asked for
     cases = (([], [320, 240], tuned, large), (["--input", "640x480"], [640, 480], LARGE_INPUT_SCORE_THRESHOLD, large),
-             (["--input", "640x480", "--score-threshold", "0.3"], [640, 480], 0.3, None))
+             (["--input", "640x480", "--score-threshold", "0.3"], [640, 480], 0.3, None),
+             (["--large-box-threshold", "0.3"], [320, 240], tuned, 0.3))
     for extra, size, threshold, large_threshold in cases:
         out = tmp_path / f"eval{size[0]}.json"
         assert main(["detector", "eval", "--data", str(data), "--fps-seconds", "0", "--json", str(out), *extra]) == 0
@@ -202,6 +203,8 @@ def test_detector_eval_writes_the_json_keys_and_takes_an_input_size(data, tmp_pa
         assert report["large_box_threshold"] == large_threshold
     with pytest.raises(SystemExit, match="multiple of 16"):
         main(["detector", "eval", "--data", str(data), "--input", "650x480"])
+    with pytest.raises(SystemExit, match="needs a second stage"):
+        main(["detector", "eval", "--data", str(data), "--no-refiner", "--large-box-threshold", "0.3"])
 
 
 @pytest.mark.slow

@@ -54,10 +54,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     r.add_argument("--threshold", type=score_threshold_arg, default=None, metavar="T",
                    help="the refined score a small candidate needs, written to refiner.json (default: the "
                         "validation F1's best)")
-    r.add_argument("--large-box-threshold", type=score_threshold_arg, default=0.3, metavar="T",
+    r.add_argument("--large-box-threshold", type=score_threshold_arg, default=None, metavar="T",
                    help="the first-stage score a candidate too long to refine needs, written to refiner.json "
-                        "(default 0.3, the shipped pair's; 0.4 at 320x240 and 0.5 at 640x480 was the rule before "
-                        "2026-12-24)")
+                        "(default: none, the first stage's own threshold, as the shipped pair)")
     r.add_argument("--patch", type=int, default=32, help="crop side the second stage sees, px (multiple of 8; default 32)")
     r.add_argument("--context", type=float, default=4.0, help="crop side / the candidate's longer side (default 4)")
     r.add_argument("--width", type=float, default=1.0,
@@ -78,6 +77,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "above the model's size the first stage needs 0.5, as in the vision chase)")
     e.add_argument("--no-refiner", action="store_true",
                    help="the first stage alone, even where detector.json names a refiner")
+    e.add_argument("--large-box-threshold", type=score_threshold_arg, default=None, metavar="T",
+                   help="the first-stage score a candidate too long to refine needs (default: refiner.json's "
+                        "large_box_threshold, else the first stage's own threshold)")
     e.add_argument("--input", default=None, metavar="WxH",
                    help="run the detector at this input size (multiples of 16; default: the model's, 320x240), "
                         "e.g. 640x480 on a set rendered with `chase dataset --width 640 --height 480`")
@@ -214,6 +216,11 @@ def _eval(args: argparse.Namespace) -> int:
                           refiner=not args.no_refiner, **kw)
         if args.score_threshold is None:
             use_large_input_threshold(det)  # as the vision chase runs it at that input
+        if args.large_box_threshold is not None:
+            if det.refiner is None:
+                raise SystemExit("chase detector eval: --large-box-threshold needs a second stage (a candidate is "
+                                 "long only for the refiner), and these weights run without one")
+            det.large_box_threshold = args.large_box_threshold
         trained_on = _trained_on(det.path)
         if trained_on and args.data.resolve() in {Path(p).resolve() for p in trained_on.split(",")}:
             log.warning("%s is a dataset these weights were trained on: use a held-out set", args.data)

@@ -62,8 +62,8 @@ class RefineConfig:
     max_train_images: int | None = None
     threshold: float | None = None  # written to refiner.json (None: the validation F1's best)
     # written to refiner.json: the first-stage score a candidate too long to refine needs (None: the
-    # first stage's own threshold); 0.3 was chosen for the shipped pair on tuning seeds (MODEL_CARD)
-    large_box_threshold: float | None = 0.3
+    # first stage's own threshold, as the shipped pair; 0.3 tried, MODEL_CARD "Near intruders")
+    large_box_threshold: float | None = None
 
 
 def label_crop(cx: float, cy: float, side: float, truth: np.ndarray) -> np.ndarray | None:
