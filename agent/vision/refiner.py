@@ -126,8 +126,8 @@ class RefinerInfo:
     candidate_threshold: float = 0.1  # first-stage score a peak needs to be looked at again
     candidates: int = 3  # first-stage peaks looked at per frame
     # first-stage score a candidate too long to refine (> crop.max_box_px) needs; None: the first
-    # stage's own threshold. Lower than it because the first stage alone was tuned against the small
-    # clutter the second stage now vets, and large candidates are near intruders far more often
+    # stage's own threshold (the shipped pair). The first stage's was tuned against all its clutter,
+    # mostly small and now vetted here; 0.3 found more near intruders held out but not in the chase
     large_box_threshold: float | None = None
 
     @classmethod
