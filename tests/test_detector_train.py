@@ -205,6 +205,8 @@ def test_detector_eval_writes_the_json_keys_and_takes_an_input_size(data, tmp_pa
         main(["detector", "eval", "--data", str(data), "--input", "650x480"])
     with pytest.raises(SystemExit, match="needs a second stage"):
         main(["detector", "eval", "--data", str(data), "--no-refiner", "--large-box-threshold", "0.3"])
+    with pytest.raises(SystemExit, match="two-stage detector's rule"):
+        main(["detector", "eval", "--data", str(data), "--yolo", str(tmp_path / "any.onnx"), "--large-box-threshold", "0.3"])
 
 
 @pytest.mark.slow

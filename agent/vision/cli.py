@@ -202,6 +202,10 @@ def _eval(args: argparse.Namespace) -> int:
     if args.yolo is not None:
         from agent.vision.yolo_onnx import YoloOnnxDetector
 
+        if args.large_box_threshold is not None:
+            raise SystemExit("chase detector eval: --large-box-threshold is the two-stage detector's rule; a YOLO "
+                             "model takes --score-threshold")
+
         kw = {} if args.score_threshold is None else {"score_threshold": args.score_threshold}
         det = YoloOnnxDetector(args.yolo, **kw)
     else:
