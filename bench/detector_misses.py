@@ -59,21 +59,21 @@ def classify(det: CnnDetector, image: np.ndarray, truth: np.ndarray) -> dict:
     if rank < 0:
         return {**row, "cause": "no peak"}
     row["first"] = s1 = float(scores[rank])
-    longest = max(boxes[rank, 2] - boxes[rank, 0], boxes[rank, 3] - boxes[rank, 1])
     pool = ref.info.candidates if ref is not None else 1
     if rank >= pool:
         return {**row, "cause": "ranked out"}
-    if ref is None or longest > ref.info.crop.max_box_px:
+    refinable = det.refinable(boxes[rank : rank + 1])
+    needed = float(det.own_thresholds(refinable)[0])  # the detector's own rule for this candidate
+    if not refinable[0]:
         row["iou"] = float(iou_matrix(in_image[rank : rank + 1], truth[None])[0, 0])
-        large = det.score_threshold if det.large_box_threshold is None or ref is None else det.large_box_threshold
-        cause = "large, first stage under" if s1 < large else "boxed loosely" if row["iou"] < 0.5 \
+        cause = "large, first stage under" if s1 < needed else "boxed loosely" if row["iou"] < 0.5 \
             else "beaten by another box"
         return {**row, "cause": cause}
     refined, prob = ref.refine(fitted, boxes[rank : rank + 1])
     row["second"] = float(prob[0])
     row["combined"] = float(combined_score(s1, row["second"]))
     row["iou"] = float(iou_matrix(lb.to_image(refined.copy()), truth[None])[0, 0])
-    if row["combined"] < det.refiner_threshold:
+    if row["combined"] < needed:
         return {**row, "cause": "scored under"}
     return {**row, "cause": "boxed loosely" if row["iou"] < 0.5 else "beaten by another box"}
 

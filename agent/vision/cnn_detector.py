@@ -209,6 +209,23 @@ class CnnDetector:
         boxes[:, [1, 3]] = boxes[:, [1, 3]].clip(0, h)
         return [Detection(tuple(float(v) for v in b), float(s)) for b, s in zip(boxes, scores)]
 
+    def refinable(self, boxes: np.ndarray) -> np.ndarray:
+        """Which candidates (xyxy, network-input pixels) the second stage looks at again: those at
+        most ``crop.max_box_px`` long; none without a refiner."""
+        if self.refiner is None or len(boxes) == 0:
+            return np.zeros(len(boxes), bool)
+        longest = np.maximum(boxes[:, 2] - boxes[:, 0], boxes[:, 3] - boxes[:, 1])
+        return longest <= self.refiner.info.crop.max_box_px
+
+    def own_thresholds(self, refined: np.ndarray) -> np.ndarray:
+        """The score each candidate needs by its own rule: the refiner's threshold where it was
+        refined, else ``large_box_threshold`` (None: the first stage's threshold)."""
+        out = np.full(len(refined), self.score_threshold if self.large_box_threshold is None
+                      else self.large_box_threshold)
+        if refined.any():  # only a detector with a refiner refines
+            out[refined] = self.refiner_threshold
+        return out
+
     def _passes(self, image: np.ndarray, keep: int, extra_threshold: float | None, own: bool = True,
                 strong_keep: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, Letterbox]:
         """(boxes in network-input pixels, scores, strong mask, letterbox), strong first, then best
@@ -239,18 +256,12 @@ class CnnDetector:
         boxes, scores, fitted, lb = self.candidates(image, min(low, info.candidate_threshold),
                                                     max(budget, DECODE_BUDGET))
         boxes, scores = boxes[:budget], scores[:budget]
-        own_threshold = np.full(len(boxes), self.score_threshold if own else low)
         eligible = (np.arange(len(boxes)) < pool) & (scores >= eligible_from)
-        if len(boxes):
-            longest = np.maximum(boxes[:, 2] - boxes[:, 0], boxes[:, 3] - boxes[:, 1])
-            small = longest <= info.crop.max_box_px
-            if small.any():
-                refined, probs = self.refiner.refine(fitted, boxes[small])
-                boxes[small], scores[small] = refined, combined_score(scores[small], probs)
-                if own:
-                    own_threshold[small] = self.refiner_threshold
-            if own and self.large_box_threshold is not None:
-                own_threshold[~small] = self.large_box_threshold
+        small = self.refinable(boxes)
+        if small.any():
+            refined, probs = self.refiner.refine(fitted, boxes[small])
+            boxes[small], scores[small] = refined, combined_score(scores[small], probs)
+        own_threshold = self.own_thresholds(small) if own else np.full(len(boxes), low)
         strong = eligible & (scores >= own_threshold)
         weak = ~strong & (scores >= low) if extra_threshold is not None else np.zeros(len(boxes), bool)
         # NMS among the strong, then among the weak with those over a kept strong box dropped: a
