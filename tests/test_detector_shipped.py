@@ -145,6 +145,14 @@ def test_a_candidate_too_long_to_refine_needs_the_large_box_threshold() -> None:
     assert CnnDetector(score_threshold=0.5).large_box_threshold is None
 
 
+def test_the_large_box_threshold_is_a_constructor_choice() -> None:
+    assert CnnDetector(large_box_threshold=0.3).large_box_threshold == 0.3
+    assert CnnDetector(score_threshold=0.45, large_box_threshold=0.3).large_box_threshold == 0.3  # asked for both
+    assert CnnDetector(large_box_threshold=None).large_box_threshold is None
+    with pytest.raises(ValueError, match="needs a second stage"):
+        CnnDetector(refiner=False, large_box_threshold=0.3)
+
+
 def test_both_detectors_of_the_vision_pair_use_the_large_box_threshold(tmp_path) -> None:
     import shutil
 

@@ -216,15 +216,15 @@ def _eval(args: argparse.Namespace) -> int:
             kw["input_size"] = parse_input_size(args.input)
         except ValueError as exc:
             raise SystemExit(f"chase detector eval: --input: {exc}") from None
-        det = CnnDetector(args.weights, backend=args.backend, score_threshold=args.score_threshold,
-                          refiner=not args.no_refiner, **kw)
+        if args.large_box_threshold is not None:
+            kw["large_box_threshold"] = args.large_box_threshold
+        try:
+            det = CnnDetector(args.weights, backend=args.backend, score_threshold=args.score_threshold,
+                              refiner=not args.no_refiner, **kw)
+        except ValueError as exc:
+            raise SystemExit(f"chase detector eval: {exc}") from None
         if args.score_threshold is None:
             use_large_input_threshold(det)  # as the vision chase runs it at that input
-        if args.large_box_threshold is not None:
-            if det.refiner is None:
-                raise SystemExit("chase detector eval: --large-box-threshold needs a second stage (a candidate is "
-                                 "long only for the refiner), and these weights run without one")
-            det.large_box_threshold = args.large_box_threshold
         trained_on = _trained_on(det.path)
         if trained_on and args.data.resolve() in {Path(p).resolve() for p in trained_on.split(",")}:
             log.warning("%s is a dataset these weights were trained on: use a held-out set", args.data)

@@ -105,6 +105,7 @@ class CnnDetector:
         max_detections: int | None = None,
         input_size: tuple[int, int] | None = None,
         refiner: str | Path | bool = True,
+        large_box_threshold: float | None | str = "refiner",
     ):
         path = weights_path(weights)  # a file, or a run folder of `chase detector train`, or agent/weights
         if not path.exists():
@@ -140,9 +141,18 @@ class CnnDetector:
             self.refiner = BoxRefiner(refiner, threads)
         self.refiner_threshold = None if self.refiner is None else (
             self.refiner.info.score_threshold if score_threshold is None else float(score_threshold))
-        # a candidate too long to refine: the refiner's rule for it, unless one threshold is asked for
-        self.large_box_threshold = None if self.refiner is None or score_threshold is not None else (
-            self.refiner.info.large_box_threshold)
+        # a candidate too long to refine: ``large_box_threshold`` "refiner" takes the refiner's rule for
+        # it (none when one threshold is asked for), None the first stage's threshold, a number that one
+        if large_box_threshold == "refiner":
+            self.large_box_threshold = None if self.refiner is None or score_threshold is not None else (
+                self.refiner.info.large_box_threshold)
+        elif large_box_threshold is None:
+            self.large_box_threshold = None
+        else:
+            if self.refiner is None:
+                raise ValueError("large_box_threshold needs a second stage (a candidate is long only for the "
+                                 "refiner), and these weights run without one")
+            self.large_box_threshold = float(large_box_threshold)
 
     def preprocess(self, image: np.ndarray) -> tuple[np.ndarray, Letterbox]:
         fitted, lb = letterbox(image, self.info.width, self.info.height)
@@ -341,8 +351,7 @@ def detector_pair(weights: str | Path | None = None, input_size: tuple[int, int]
         use_large_input_threshold(main)
     if main.info.width * main.info.height <= near_size[0] * near_size[1]:
         return main, None
-    near = CnnDetector(main.path, input_size=near_size, score_threshold=main.score_threshold,
-                       refiner=refiner and main.refiner is not None)
     # the near detector sees the intruder large: its candidates are mostly too long to refine
-    near.large_box_threshold = main.large_box_threshold
+    near = CnnDetector(main.path, input_size=near_size, score_threshold=main.score_threshold,
+                       refiner=refiner and main.refiner is not None, large_box_threshold=main.large_box_threshold)
     return main, near
