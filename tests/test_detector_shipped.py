@@ -53,34 +53,49 @@ def test_shipped_detector_loads_and_ignores_a_blank_sky(backend: str) -> None:
     assert det.detect(sky) == []
 
 
+def _unhidden_views(renderer, rng: np.random.Generator, distance_m, pixel_span: tuple[float, float],
+                    max_hidden: float):
+    """(chaser, intruder, visible pixels, distance) of rendered-scene views: the intruder at
+    ``distance_m()`` metres on a pixel drawn in ``pixel_span`` (fractions of the image) of a sampled
+    chaser's camera, above the ground and at most ``max_hidden`` behind trees."""
+    from flightsim.render.renderer import occluded_share
+    from flightsim.render.views import ViewConfig, intruder_at_pixel, intruder_attitude, sample_chaser
+
+    cam = renderer.camera
+    for _ in range(10_000):  # a scene where no view qualifies is a broken test, not an endless one
+        chaser = sample_chaser(rng, renderer.scene, ViewConfig())
+        distance = distance_m()
+        u, v = rng.uniform(*pixel_span) * cam.width, rng.uniform(*pixel_span) * cam.height
+        intruder = intruder_at_pixel(cam, chaser, u, v, distance, intruder_attitude(rng))
+        n, e, d = intruder.position_ned
+        if d > renderer.terrain_height(n, e) - 0.5:
+            continue  # underground: not a view anyone gets
+        drawn, visible = renderer.intruder_pixels(chaser, intruder, 0.0)
+        if occluded_share(drawn, visible) > max_hidden:
+            continue  # behind a tree: nothing to find
+        yield chaser, intruder, visible, distance
+    raise AssertionError("no unhidden view above the ground in 10 000 samples")
+
+
 @pytest.mark.slow
 @pytest.mark.xfail(strict=False, reason="issue 4 open: the shipped pair finds 32/36 held-out intruders (r9 alone 31) "
                    "(target 34/36); see agent/vision/MODEL_CARD.md")
 def test_shipped_detector_finds_the_intruder_in_held_out_renders() -> None:
     from flightsim.dataset import label_box
-    from flightsim.render.renderer import ChaseRenderer, occluded_share
+    from flightsim.render.renderer import ChaseRenderer
     from flightsim.render.scene import SceneConfig
-    from flightsim.render.views import ViewConfig, intruder_at_pixel, intruder_attitude, sample_chaser
 
     det = CnnDetector()
     renderer = ChaseRenderer(SceneConfig(seed=HELD_OUT_SEEDS[0]))
-    cam = renderer.camera
     found, tried = 0, 0
     misses = []
     for seed in HELD_OUT_SEEDS:
         renderer.set_scene(seed)
         rng = np.random.default_rng(seed)
+        views = _unhidden_views(renderer, rng, lambda: float(math.exp(rng.uniform(math.log(2.0), math.log(15.0)))),
+                                (0.1, 0.9), max_hidden=0.2)
         while tried < 12 * (HELD_OUT_SEEDS.index(seed) + 1):
-            chaser = sample_chaser(rng, renderer.scene, ViewConfig())
-            distance = float(math.exp(rng.uniform(math.log(2.0), math.log(15.0))))
-            u, v = rng.uniform(0.1, 0.9) * cam.width, rng.uniform(0.1, 0.9) * cam.height
-            intruder = intruder_at_pixel(cam, chaser, u, v, distance, intruder_attitude(rng))
-            n, e, d = intruder.position_ned
-            if d > renderer.terrain_height(n, e) - 0.5:
-                continue  # underground: not a view anyone gets
-            drawn, visible = renderer.intruder_pixels(chaser, intruder, 0.0)
-            if occluded_share(drawn, visible) > 0.2:
-                continue  # behind a tree: nothing to find
+            chaser, intruder, visible, distance = next(views)
             # the truth is the dataset's label: the box of the intruder's pixels the frame shows
             box = label_box(visible)
             if box is None:
@@ -100,22 +115,14 @@ def test_shipped_detector_finds_the_intruder_in_held_out_renders() -> None:
 def _near_view(det: CnnDetector, seed: int = 920_001):
     """A rendered frame of an unhidden intruder 1.2-2 m away whose best first-stage candidate is too
     long for the second stage, and that candidate's (box, score)."""
-    from flightsim.render.renderer import ChaseRenderer, occluded_share
+    from flightsim.render.renderer import ChaseRenderer
     from flightsim.render.scene import SceneConfig
-    from flightsim.render.views import ViewConfig, intruder_at_pixel, intruder_attitude, sample_chaser
 
     renderer = ChaseRenderer(SceneConfig(seed=seed))
-    cam, rng = renderer.camera, np.random.default_rng(seed)
+    rng = np.random.default_rng(seed)
+    views = _unhidden_views(renderer, rng, lambda: rng.uniform(1.2, 2.0), (0.35, 0.65), max_hidden=0.1)
     for _ in range(40):
-        chaser = sample_chaser(rng, renderer.scene, ViewConfig())
-        u, v = rng.uniform(0.35, 0.65) * cam.width, rng.uniform(0.35, 0.65) * cam.height
-        intruder = intruder_at_pixel(cam, chaser, u, v, rng.uniform(1.2, 2.0), intruder_attitude(rng))
-        n, e, d = intruder.position_ned
-        if d > renderer.terrain_height(n, e) - 0.5:
-            continue
-        drawn, visible = renderer.intruder_pixels(chaser, intruder, 0.0)
-        if occluded_share(drawn, visible) > 0.1:
-            continue
+        chaser, intruder, _, _ = next(views)
         rgb = renderer.render(chaser, intruder, 0.0).rgb
         boxes, scores, _, _ = det.candidates(rgb, 0.05, 4)
         if len(boxes) and max(boxes[0, 2] - boxes[0, 0], boxes[0, 3] - boxes[0, 1]) > det.refiner.info.crop.max_box_px:
