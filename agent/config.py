@@ -300,6 +300,8 @@ def open_env(args: argparse.Namespace, run_dir: Path | None = None, config: EnvC
     cfg.url = url
     env = None
     try:
+        if sitl is not None:
+            sitl.check_ports()  # another run on this instance: say so before binding its UDP port
         env = ChaseEnv(cfg)  # binds the UDP port before the SITL starts sending to it
         if sitl is not None:
             sitl.start()

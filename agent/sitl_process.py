@@ -9,8 +9,10 @@ tail is quoted if it dies.
 from __future__ import annotations
 
 import logging
+import errno
 import os
 import signal
+import socket
 import subprocess
 import sys
 from dataclasses import dataclass, field
@@ -27,6 +29,35 @@ PAPER_MISSION = REPO_ROOT / "missions" / "paper.yaml"
 def udp_url(instance: int) -> str:
     """Where the agent listens for instance N (SITL sends to 127.0.0.1:14550 + 10N)."""
     return f"udpin:127.0.0.1:{14550 + 10 * instance}"
+
+
+class InstanceInUse(RuntimeError):
+    """The SITL instance asked for has ports another run holds."""
+
+
+def tcp_port(instance: int) -> int:
+    """The SITL's MAVLink TCP server for instance N (SERIAL0, as ArduPilot SITL)."""
+    return 5760 + 10 * instance
+
+
+def ports_in_use(instance: int, *, tcp: bool = True, udp: bool = True) -> list[str]:
+    """Which of instance N's ports something on this machine already holds: the SITL's TCP server
+    and the UDP port its agent listens on. Another SITL or evaluation worker on the same instance
+    would take the traffic of both runs (a UDP port bound twice with SO_REUSEADDR delivers to one)."""
+    held = []
+    checks = ([(socket.SOCK_STREAM, tcp_port(instance), "TCP")] if tcp else []) + (
+        [(socket.SOCK_DGRAM, 14550 + 10 * instance, "UDP")] if udp else [])
+    for kind, port, name in checks:
+        with socket.socket(socket.AF_INET, kind) as s:
+            if kind == socket.SOCK_STREAM:  # a closed run's TIME_WAIT is not a holder; a listener is
+                s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            try:
+                s.bind(("127.0.0.1", port))
+            except OSError as exc:
+                if exc.errno != errno.EADDRINUSE:
+                    raise
+                held.append(f"{name} {port}")
+    return held
 
 
 @dataclass
@@ -75,7 +106,18 @@ class SitlProcess:
             cmd.append("--no-tlog")
         return cmd + list(o.extra)
 
+    def check_ports(self, *, udp: bool = True) -> None:
+        """Refuse an instance whose ports are taken (call before binding the agent's UDP port; ``start``
+        checks the TCP one itself): two runs on one instance would steer each other's simulator."""
+        o = self.options
+        held = ports_in_use(o.instance, tcp="--no-tcp" not in o.extra, udp=udp)
+        if held:
+            raise InstanceInUse(f"SITL instance -I {o.instance}: {' and '.join(held)} already in use (another SITL, "
+                               "training or evaluation on this instance? `--workers W` takes -I N to N+W-1); "
+                               "choose another -I")
+
     def start(self) -> "SitlProcess":
+        self.check_ports(udp=False)
         cmd = self.command()
         env = dict(os.environ)
         env["PYTHONPATH"] = os.pathsep.join(p for p in (str(REPO_ROOT), env.get("PYTHONPATH", "")) if p)

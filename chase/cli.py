@@ -60,7 +60,13 @@ def main(argv: list[str] | None = None) -> int:
     # managers run: the SITL a `chase train` / `chase eval` started is stopped, logs are closed.
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(128 + signal.SIGTERM))
     module = importlib.import_module(args._module)
-    return int(module.run(args) or 0)
+    from agent.sitl_process import InstanceInUse
+
+    try:
+        return int(module.run(args) or 0)
+    except InstanceInUse as exc:  # a usage error, not a crash: say it without a traceback
+        logging.getLogger("chase").error("chase %s: %s", args.command, exc)
+        return 2
 
 
 if __name__ == "__main__":

@@ -3,33 +3,22 @@
 from __future__ import annotations
 
 import random
-import socket
 from pathlib import Path
 
 import pytest
 
-from agent.sitl_process import PAPER_MISSION, SitlOptions, SitlProcess
+from agent.sitl_process import PAPER_MISSION, SitlOptions, SitlProcess, ports_in_use
 
 
 def sitl_available() -> None:
     pytest.importorskip("autopilot_bridge.autopilot", reason="the SITL autopilot has not landed yet")
 
 
-def _free(instance: int) -> bool:
-    for kind, port in ((socket.SOCK_DGRAM, 14550 + 10 * instance), (socket.SOCK_STREAM, 5760 + 10 * instance)):
-        with socket.socket(socket.AF_INET, kind) as s:
-            try:
-                s.bind(("127.0.0.1", port))
-            except OSError:
-                return False
-    return True
-
-
 def free_instance() -> int:
     """A random instance in 30..90 whose ports are free (other engineers' tests run beside ours)."""
     for _ in range(50):
         n = random.randint(30, 90)
-        if _free(n):
+        if not ports_in_use(n):
             return n
     raise RuntimeError("no free SITL instance in 30..90")
 
