@@ -8,8 +8,8 @@ tail is quoted if it dies.
 
 from __future__ import annotations
 
-import logging
 import errno
+import logging
 import os
 import signal
 import socket
