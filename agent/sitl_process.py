@@ -26,9 +26,14 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 PAPER_MISSION = REPO_ROOT / "missions" / "paper.yaml"
 
 
+def udp_port(instance: int) -> int:
+    """Where the SITL of instance N sends its UDP MAVLink (as sim_vehicle.py's MAVProxy ``--out``)."""
+    return 14550 + 10 * instance
+
+
 def udp_url(instance: int) -> str:
     """Where the agent listens for instance N (SITL sends to 127.0.0.1:14550 + 10N)."""
-    return f"udpin:127.0.0.1:{14550 + 10 * instance}"
+    return f"udpin:127.0.0.1:{udp_port(instance)}"
 
 
 class InstanceInUse(RuntimeError):
@@ -46,7 +51,7 @@ def ports_in_use(instance: int, *, tcp: bool = True, udp: bool = True) -> list[s
     would take the traffic of both runs (a UDP port bound twice with SO_REUSEADDR delivers to one)."""
     held = []
     checks = ([(socket.SOCK_STREAM, tcp_port(instance), "TCP")] if tcp else []) + (
-        [(socket.SOCK_DGRAM, 14550 + 10 * instance, "UDP")] if udp else [])
+        [(socket.SOCK_DGRAM, udp_port(instance), "UDP")] if udp else [])
     for kind, port, name in checks:
         with socket.socket(socket.AF_INET, kind) as s:
             if kind == socket.SOCK_STREAM:  # a closed run's TIME_WAIT is not a holder; a listener is

@@ -7,28 +7,14 @@ os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
 # --- SITL harness (autopilot_bridge.sitl in a thread, a real pymavlink client over real UDP) ---------
 import random  # noqa: E402
-import socket  # noqa: E402
 import threading  # noqa: E402
 import time  # noqa: E402
 
 import pytest  # noqa: E402
 
+from agent.sitl_process import ports_in_use  # noqa: E402
+
 _USED_INSTANCES: set[int] = set()
-
-
-def _ports_free(instance: int) -> bool:
-    """TCP 5760+10N and UDP 14550+10N both bindable on loopback (other engineers run tests too)."""
-    tcp = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-    udp = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    try:
-        tcp.bind(("127.0.0.1", 5760 + 10 * instance))
-        udp.bind(("127.0.0.1", 14550 + 10 * instance))
-        return True
-    except OSError:
-        return False
-    finally:
-        tcp.close()
-        udp.close()
 
 
 def free_sitl_instance(lo: int = 20, hi: int = 60) -> int:
@@ -36,7 +22,7 @@ def free_sitl_instance(lo: int = 20, hi: int = 60) -> int:
     candidates = [i for i in range(lo, hi + 1) if i not in _USED_INSTANCES]
     random.shuffle(candidates)
     for i in candidates:
-        if _ports_free(i):
+        if not ports_in_use(i):
             _USED_INSTANCES.add(i)
             return i
     raise RuntimeError(f"no free SITL instance in {lo}..{hi}")

@@ -125,7 +125,7 @@ def _near_view(det: CnnDetector, seed: int = 920_001):
         chaser, intruder, _, _ = next(views)
         rgb = renderer.render(chaser, intruder, 0.0).rgb
         boxes, scores, _, _ = det.candidates(rgb, 0.05, 4)
-        if len(boxes) and max(boxes[0, 2] - boxes[0, 0], boxes[0, 3] - boxes[0, 1]) > det.refiner.info.crop.max_box_px:
+        if len(boxes) and not det.refinable(boxes[:1])[0]:
             return rgb, boxes[0], float(scores[0])
     raise AssertionError("no near view with a long first-stage candidate in 40 tries")
 

@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import json
 import random
-import socket
 from pathlib import Path
 
 import pytest
 
 from test_replay import ARTEFACTS, assert_metrics_match_csv, count_frames, tlog_messages
 
+from agent.sitl_process import ports_in_use
 from chase.cli import main
 
 pytestmark = pytest.mark.slow
@@ -25,14 +25,7 @@ def _free_instance() -> int:
     """A random instance whose UDP 14550+10N and TCP 5760+10N are free (other engineers test beside us)."""
     for _ in range(50):
         n = random.randint(100, 200)
-        ok = True
-        for kind, port in ((socket.SOCK_DGRAM, 14550 + 10 * n), (socket.SOCK_STREAM, 5760 + 10 * n)):
-            with socket.socket(socket.AF_INET, kind) as s:
-                try:
-                    s.bind(("127.0.0.1", port))
-                except OSError:
-                    ok = False
-        if ok:
+        if not ports_in_use(n):
             return n
     raise RuntimeError("no free SITL instance")
 

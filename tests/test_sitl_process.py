@@ -8,12 +8,8 @@ import sys
 
 import pytest
 
-from agent.sitl_process import ports_in_use, tcp_port
+from agent.sitl_process import ports_in_use, tcp_port, udp_port
 from tests.sitl_helpers import free_instance, sitl
-
-
-def _udp_port(n: int) -> int:
-    return 14550 + 10 * n
 
 
 def test_a_held_udp_port_is_found_and_refused(tmp_path) -> None:
@@ -21,9 +17,9 @@ def test_a_held_udp_port_is_found_and_refused(tmp_path) -> None:
     assert ports_in_use(n) == []
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as held:
         held.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as pymavlink's udpin binds
-        held.bind(("127.0.0.1", _udp_port(n)))
-        assert ports_in_use(n) == [f"UDP {_udp_port(n)}"]
-        with pytest.raises(RuntimeError, match=rf"-I {n}: UDP {_udp_port(n)} already in use"):
+        held.bind(("127.0.0.1", udp_port(n)))
+        assert ports_in_use(n) == [f"UDP {udp_port(n)}"]
+        with pytest.raises(RuntimeError, match=rf"-I {n}: UDP {udp_port(n)} already in use"):
             sitl(tmp_path, instance=n).check_ports()
     assert ports_in_use(n) == []
 
@@ -45,10 +41,10 @@ def test_chase_eval_on_a_taken_instance_says_so(tmp_path) -> None:
     n = free_instance()
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as held:
         held.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        held.bind(("127.0.0.1", _udp_port(n)))
+        held.bind(("127.0.0.1", udp_port(n)))
         done = subprocess.run([sys.executable, "-m", "chase", "eval", "--policy", "pid", "--episodes", "1",
                                "-I", str(n), "--out", str(tmp_path / "run"), "--no-progress"],
                               capture_output=True, text=True, timeout=120)
     assert done.returncode == 2
-    assert f"chase eval: SITL instance -I {n}: UDP {_udp_port(n)} already in use" in done.stderr
+    assert f"chase eval: SITL instance -I {n}: UDP {udp_port(n)} already in use" in done.stderr
     assert "Traceback" not in done.stderr
