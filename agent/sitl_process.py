@@ -40,6 +40,10 @@ class InstanceInUse(RuntimeError):
     """The SITL instance asked for has ports another run holds."""
 
 
+class SitlExited(RuntimeError):
+    """The SITL child process ended on its own; the message carries its exit code and last output."""
+
+
 def tcp_port(instance: int) -> int:
     """The SITL's MAVLink TCP server for instance N (SERIAL0, as ArduPilot SITL)."""
     return 5760 + 10 * instance
@@ -137,7 +141,7 @@ class SitlProcess:
 
     def check_alive(self) -> None:
         if self.proc is not None and self.proc.poll() is not None:
-            raise RuntimeError(f"SITL exited with code {self.proc.returncode}{self._tail()}")
+            raise SitlExited(f"SITL exited with code {self.proc.returncode}{self._tail()}")
 
     def _tail(self, n: int = 2000) -> str:
         path = self.options.log_path

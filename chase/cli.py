@@ -60,13 +60,21 @@ def main(argv: list[str] | None = None) -> int:
     # managers run: the SITL a `chase train` / `chase eval` started is stopped, logs are closed.
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(128 + signal.SIGTERM))
     module = importlib.import_module(args._module)
-    from agent.sitl_process import InstanceInUse
+    from agent.sitl_process import InstanceInUse, SitlExited
+    from agent.vehicle import VehicleError
 
+    log = logging.getLogger("chase")
     try:
         return int(module.run(args) or 0)
     except InstanceInUse as exc:  # a usage error, not a crash: say it without a traceback
-        logging.getLogger("chase").error("chase %s: %s", args.command, exc)
+        log.error("chase %s: %s", args.command, exc)
         return 2
+    except (VehicleError, SitlExited, FileNotFoundError) as exc:
+        # The vehicle went silent or refused, the simulator died, a file is missing: the message
+        # says which; the traceback (with -vv) is for whoever debugs the code, not the run.
+        log.error("chase %s: %s", args.command, exc)
+        log.debug("where it was raised", exc_info=True)
+        return 1
 
 
 if __name__ == "__main__":
