@@ -245,7 +245,8 @@ class VisionSource:
                 self.last_detections = merge(self.last_detections, zoomed, self.zoom.merge_iou)
                 self.zoomed_passes += 1
         filtered = self.filter.update([scaled_detection(d, scale) for d in self.last_detections], dt=float(gap),
-                                      weak=[scaled_detection(d, scale) for d in self.last_weak])
+                                      weak=[scaled_detection(d, scale) for d in self.last_weak],
+                                      image_size=(frame.width * scale, frame.height * scale))
         self.frames_processed += 1
         self._age = 0
         self._box = (None if filtered is None

@@ -343,3 +343,49 @@ def test_a_tentative_track_coasts_only_tentative_coast_frames() -> None:
     assert d.update([]) is None
     with pytest.raises(ValueError):
         BoxFilterConfig(tentative_coast=-1)
+
+
+def _coasted_after(cfg: BoxFilterConfig, det: Detection, image_size: tuple[float, float] | None,
+                   hits: int = 20) -> int:
+    """Frames a track of ``hits`` matches of ``det`` is still reported once the detections stop."""
+    f = BoxFilter(cfg)
+    for _ in range(hits):
+        assert f.update([det], image_size=image_size) is not None
+    n = 0
+    while f.update([], image_size=image_size) is not None:
+        n += 1
+    return n
+
+
+@pytest.mark.parametrize("where, det, exits", [
+    ("near, mid-image", _det(320, 240, w=140, h=90), True),       # 0.22 of a 640 px image: passing the chaser
+    ("small, at the left edge", _det(8, 240, w=14, h=10), True),  # leaving the view
+    ("small, at the bottom edge", _det(320, 475, w=14, h=10), True),
+    ("small, mid-image", _det(320, 240, w=14, h=10), False),      # a miss or a tree crown: the long coast
+])
+def test_a_track_vanishing_near_or_at_an_edge_coasts_only_exit_coast_frames(where, det, exits) -> None:
+    size = (640.0, 480.0)
+    cfg = BoxFilterConfig(exit_width=0.12, exit_margin=0.02, exit_coast=2)
+    assert _coasted_after(cfg, det, size) == (2 if exits else cfg.long_coast), where
+    # the rule off (the default), or no image size to judge by: the long coast everywhere
+    assert _coasted_after(BoxFilterConfig(), det, size) == cfg.long_coast
+    assert _coasted_after(cfg, det, None) == cfg.long_coast
+
+
+def test_the_exit_rule_judges_the_last_matched_box_not_an_older_one() -> None:
+    """A track that came in from the edge and is now mid-image coasts the long coast when missed."""
+    size = (640.0, 480.0)
+    cfg = BoxFilterConfig(exit_width=0.12)
+    f = BoxFilter(cfg)
+    for k in range(20):  # from the left edge to x = 160, 8 px a frame
+        f.update([_det(8 + 8 * k, 240, w=14, h=10)], image_size=size)
+    n = 0
+    while f.update([], image_size=size) is not None:
+        n += 1
+    assert n == cfg.long_coast
+
+
+@pytest.mark.parametrize("bad", [{"exit_width": 1.5}, {"exit_margin": 0.5}, {"exit_coast": -1}])
+def test_exit_rule_settings_out_of_range_are_refused(bad) -> None:
+    with pytest.raises(ValueError, match="exit_"):
+        BoxFilterConfig(**bad)

@@ -93,3 +93,20 @@ def test_detector_pair_adds_a_near_detector_only_for_a_larger_input() -> None:
     assert (main.info.width, main.info.height) == (640, 480)
     assert near is not None and (near.info.width, near.info.height) == (320, 240)
     assert detector_pair(None, None)[1] is None and detector_pair(None, (320, 240))[1] is None
+
+
+def test_the_source_tells_the_filter_its_image_so_a_box_leaving_by_an_edge_ends_at_once() -> None:
+    """The exit rule (BoxFilterConfig.exit_width) judges the box against the frame the source saw,
+    in the filter's pixels, at either camera size; off, the same track coasts the long coast."""
+    from agent.vision.box_filter import BoxFilter, BoxFilterConfig
+
+    at_left_edge = [(0.0, 0.45, 0.03, 0.5)] * 20 + [None] * 20
+    for width, height in ((320, 240), (640, 480)):
+        for cfg, reported in ((BoxFilterConfig(exit_width=0.12, exit_coast=2), 22),
+                              (BoxFilterConfig(), 20 + BoxFilterConfig().long_coast)):
+            source = VisionSource(ScriptedIntruder(at_left_edge), ego_motion=None, box_filter=BoxFilter(cfg))
+            boxes = []
+            for i in range(len(at_left_edge)):
+                source.receiver._queue.append(Frame(np.zeros((height, width, 3), np.uint8), index=i + 1))
+                boxes.append(source.box())
+            assert sum(b is not None for b in boxes) == reported, (width, cfg.exit_width)

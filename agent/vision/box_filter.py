@@ -103,6 +103,18 @@ class BoxFilterConfig:
     # Frames a tentative track (fewer than ``confirm_hits`` matched detections: as likely a false
     # alarm as the intruder) may coast before it is dropped; capped at ``max_coast``.
     tentative_coast: int = 5
+    # A confirmed track whose last matched box was near (wider than ``exit_width`` of the image) or
+    # touched an image edge (within ``exit_margin`` of it) and is then missed is the intruder passing
+    # the chaser or leaving the view, not a miss mid-image: it coasts at most ``exit_coast`` frames
+    # (``exit_width`` 0: off; needs the image size, ``update(image_size=)``). Why: the vision chase's
+    # close passes (seed 2026, 151-350, level-box runs) were 5x as often lost as the onboard
+    # tracker's (12-20 % of approaches within 2 m against 3 %), and in the step logs the long coast
+    # held a ghost box for 9-21 control steps after the intruder had gone, carried inward by the
+    # ego-motion warp while the chaser turned, so the policy's search began a second late and, from
+    # a box that vanished mid-image, often towards the wrong side. The tracker's box just ends.
+    exit_width: float = 0.0
+    exit_margin: float = 0.02
+    exit_coast: int = 2
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -119,6 +131,9 @@ class BoxFilterConfig:
                 raise ValueError(f"BoxFilterConfig.{name} must be >= 1, got {getattr(self, name)!r}")
         if self.coast_velocity_decay > 1:
             raise ValueError(f"BoxFilterConfig.coast_velocity_decay must be within 0..1, got {self.coast_velocity_decay!r}")
+        if self.exit_width > 1 or self.exit_margin >= 0.5:
+            raise ValueError(f"BoxFilterConfig.exit_width must be within 0..1 and exit_margin below 0.5, got "
+                             f"{self.exit_width!r} / {self.exit_margin!r}")
         for name in ("floor_size_ratio", "gate_size_ratio"):
             if 0 < getattr(self, name) < 1:
                 raise ValueError(f"BoxFilterConfig.{name} must be 0 (off) or >= 1, got {getattr(self, name)!r}")
@@ -145,6 +160,7 @@ class BoxFilter:
         self.weak_matches = 0  # weak detections that steered the current track's coasts (not in ``hits``)
         self.score = 0.0
         self._challenger: BoxFilter | None = None  # a track on other detections while this one coasts
+        self._exiting = False  # the last matched box was near or at an edge (BoxFilterConfig.exit_width)
 
     @property
     def active(self) -> bool:
@@ -169,6 +185,18 @@ class BoxFilter:
         self.x = F @ self.x
         self.P = F @ self.P @ F.T + (G @ G.T) * q * q
         self.x[2:4] = np.maximum(self.x[2:4], self.config.min_size)
+
+    def _mark_exit(self, image_size: tuple[float, float] | None) -> None:
+        """Whether the box just matched would leave the view rather than be missed in it."""
+        c = self.config
+        if c.exit_width <= 0 or image_size is None:
+            self._exiting = False
+            return
+        width, height = image_size
+        cx, cy, w, h = self.x[:4]
+        mx, my = c.exit_margin * width, c.exit_margin * height
+        self._exiting = bool(w > c.exit_width * width or cx - w / 2 <= mx or cx + w / 2 >= width - mx
+                             or cy - h / 2 <= my or cy + h / 2 >= height - my)
 
     def _start(self, det: Detection) -> None:
         z = _measurement(det)
@@ -252,32 +280,35 @@ class BoxFilter:
         return (float(cx - w / 2), float(cy - h / 2), float(cx + w / 2), float(cy + h / 2))
 
     def update(self, detections: list[Detection] | Detection | None, dt: float = 1.0,
-               weak: list[Detection] | None = None) -> FilteredBox | None:
+               weak: list[Detection] | None = None,
+               image_size: tuple[float, float] | None = None) -> FilteredBox | None:
         """Feed one frame's detections (any number, or None) and, optionally, the frame's weak ones
-        (below the detector's threshold: they only steer a coasting confirmed track); return the
-        filtered box or None."""
+        (below the detector's threshold: they only steer a coasting confirmed track) and the image's
+        (width, height) in the detections' pixels (for the exit rule); return the filtered box or None."""
         if isinstance(detections, Detection):
             dets = [detections]
         else:
             dets = list(detections or [])
         if self.x is None:
-            return self._start_on_best(dets) if dets else None
+            return self._start_on_best(dets, image_size) if dets else None
         self._predict(dt)
         matched = self._gated(dets)
         if matched is not None:
             self._correct(matched)
+            self._mark_exit(image_size)
             self._challenger = None
             return self._reported(coasted=False)
         if dets and self.hits < self.config.confirm_hits:
             # an unconfirmed track (one detection so far) is as likely the false alarm: follow the new one
-            return self._start_on_best(dets)
+            return self._start_on_best(dets, image_size)
         if self._challenger_took_over(dets, dt):
+            self._mark_exit(image_size)
             return self._reported(coasted=False)
         self.misses += 1
         if self.misses > self._coast_limit():
             self.reset()
             # the old track is gone: the best detection now starts a new one
-            return self._start_on_best(dets) if dets else None
+            return self._start_on_best(dets, image_size) if dets else None
         if weak and self.hits >= self.config.confirm_hits:
             matched = self._gated(list(weak), floor=False)
             if matched is not None:
@@ -315,10 +346,12 @@ class BoxFilter:
         c = self.config
         if self.hits < c.confirm_hits:
             return min(c.max_coast, c.tentative_coast)
-        return max(c.max_coast, c.long_coast) if self.hits >= c.long_coast_hits else c.max_coast
+        limit = max(c.max_coast, c.long_coast) if self.hits >= c.long_coast_hits else c.max_coast
+        return min(limit, c.exit_coast) if self._exiting else limit
 
-    def _start_on_best(self, dets: list[Detection]) -> FilteredBox | None:
+    def _start_on_best(self, dets: list[Detection], image_size: tuple[float, float] | None = None) -> FilteredBox | None:
         self._start(max(dets, key=lambda d: d.score))
+        self._mark_exit(image_size)
         return self._reported(coasted=False)
 
     def _reported(self, coasted: bool) -> FilteredBox | None:
