@@ -70,6 +70,7 @@ class ReplayConfig:
     pid_gains: tuple[tuple[str, Any], ...] = ()  # --pid-gain KEY=VALUE pairs (agent.pid.PidGains)
     instance: int = 0
     connect: str | None = None
+    heartbeat_timeout_s: float = 20.0  # give up on a silent vehicle after this long
     sitl_args: list[str] = field(default_factory=list)
     video: bool = True
     plots: bool = True
@@ -211,7 +212,8 @@ def _env_config(prep: PreparedReplay, trained_scale: Any) -> Any:
                      camera_mount_pitch_deg=cfg.camera_pitch_deg,
                      box_frame="camera" if cfg.level_box is None else "level",
                      level_hold_down_deg=cfg.level_box or 0.0,
-                     altitude_floor=AltitudeFloor(min_m=cfg.min_altitude_m), reward=reward)
+                     altitude_floor=AltitudeFloor(min_m=cfg.min_altitude_m), reward=reward,
+                     connect_timeout_s=cfg.heartbeat_timeout_s)
 
 
 def _tuple(a: Any) -> tuple[float, ...] | None:
@@ -408,7 +410,8 @@ def run_all(cfg: ReplayConfig, names: list[str] | None = None) -> tuple[int, lis
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from agent.action import min_altitude_arg
     from agent.config import (add_aim_offset_argument, add_approach_brake_argument, add_camera_pitch_argument,
-                              add_level_box_argument, add_pid_gain_argument, add_search_argument)
+                              add_level_box_argument, add_pid_gain_argument, add_search_argument,
+                              heartbeat_timeout_arg)
 
     parser.add_argument("mission", nargs="?", default=None,
                         help="library mission name (see missions/) or a mission YAML file; omit with --all")
@@ -441,6 +444,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--connect", metavar="URL", default=None,
                         help="use a simulator already running with the mission (lockstep unless --realtime) "
                              "instead of starting one; the tlog is then the agent's received messages")
+    parser.add_argument("--heartbeat-timeout", type=heartbeat_timeout_arg, default=20.0, metavar="S",
+                        help="give up when no autopilot heartbeat arrives within S seconds (default 20)")
     parser.add_argument("--sitl-arg", action="append", default=[], metavar="ARG",
                         help="extra argument for `chase sitl` (repeatable, e.g. --sitl-arg=--wind=3)")
     parser.add_argument("--no-video", action="store_true", help="skip camera.mp4")
@@ -454,7 +459,8 @@ def config_from_args(args: argparse.Namespace) -> ReplayConfig:
                         min_altitude_m=args.min_altitude, detector=args.detector, camera_size=args.camera_size,
                         camera_pitch_deg=args.camera_pitch, level_box=args.level_box, aim_offset=args.aim_offset,
                         approach_brake=args.approach_brake, search=args.search, pid_gains=tuple(args.pid_gain),
-                        instance=args.instance, connect=args.connect, sitl_args=list(args.sitl_arg),
+                        instance=args.instance, connect=args.connect, heartbeat_timeout_s=args.heartbeat_timeout,
+                        sitl_args=list(args.sitl_arg),
                         video=not args.no_video, progress=not args.no_progress)
 
 

@@ -48,3 +48,12 @@ def test_a_missing_dataset_is_named_and_verbose_mode_keeps_the_traceback(tmp_pat
     assert "Traceback" not in done.stderr
     verbose = _chase("-vv", "detector", "eval", "--data", str(missing))
     assert verbose.returncode == 1 and "Traceback" in verbose.stderr
+
+
+def test_replay_against_a_silent_url_gives_up_after_the_heartbeat_timeout(tmp_path: Path) -> None:
+    port = udp_port(free_instance())
+    done = _chase("replay", "zigzag", "--connect", f"udpin:127.0.0.1:{port}", "--heartbeat-timeout", "1",
+                  "--no-progress", "--out", str(tmp_path / "run"))
+    assert done.returncode == 1
+    assert f"no heartbeat from an ArduPilot copter autopilot on udpin:127.0.0.1:{port} within 1 s" in done.stderr
+    assert "Traceback" not in done.stderr
