@@ -30,13 +30,19 @@ log = logging.getLogger(__name__)
 heartbeat_timeout_arg = bounded_float("heartbeat timeout", 0.0, 3600.0, low_open=True, unit="seconds")
 
 
+def add_heartbeat_timeout_argument(parser: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
+    """``--heartbeat-timeout S`` (eval, train, replay): how long to wait for the autopilot at connect."""
+    default = EnvConfig.connect_timeout_s
+    parser.add_argument("--heartbeat-timeout", type=heartbeat_timeout_arg, default=default, metavar="S",
+                        help=f"give up when no autopilot heartbeat arrives within S seconds (default {default:g})")
+
+
 def add_env_arguments(parser: argparse.ArgumentParser) -> None:
     g = parser.add_argument_group("simulator and environment")
     g.add_argument("--connect", metavar="URL", default=None,
                    help="MAVLink URL of a SITL already running in lockstep (e.g. udpin:127.0.0.1:14550); "
                         "default: start `chase sitl --lockstep` for the run")
-    g.add_argument("--heartbeat-timeout", type=heartbeat_timeout_arg, default=20.0, metavar="S",
-                   help="give up when no autopilot heartbeat arrives within S seconds (default 20)")
+    add_heartbeat_timeout_argument(g)
     g.add_argument("-I", "--instance", type=int, default=0,
                    help="SITL instance N when it is started for you (ports 5760+10N, 14550+10N)")
     g.add_argument("--mission", default=str(PAPER_MISSION) if PAPER_MISSION.exists() else None,
@@ -243,7 +249,7 @@ def env_config_from_args(args: argparse.Namespace, url: str) -> EnvConfig:
         box_frame=box_frame_from_args(args),
         level_hold_down_deg=level_hold_from_args(args),
         control_period_s=args.control_period,
-        connect_timeout_s=getattr(args, "heartbeat_timeout", 20.0),
+        connect_timeout_s=args.heartbeat_timeout,
         action_scale=ActionScale.preset(args.action_scale),
         altitude_floor=AltitudeFloor(min_m=args.min_altitude),
         reward=RewardConfig(max_steps=args.max_steps),

@@ -410,8 +410,8 @@ def run_all(cfg: ReplayConfig, names: list[str] | None = None) -> tuple[int, lis
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from agent.action import min_altitude_arg
     from agent.config import (add_aim_offset_argument, add_approach_brake_argument, add_camera_pitch_argument,
-                              add_level_box_argument, add_pid_gain_argument, add_search_argument,
-                              heartbeat_timeout_arg)
+                              add_heartbeat_timeout_argument, add_level_box_argument, add_pid_gain_argument,
+                              add_search_argument)
 
     parser.add_argument("mission", nargs="?", default=None,
                         help="library mission name (see missions/) or a mission YAML file; omit with --all")
@@ -444,8 +444,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--connect", metavar="URL", default=None,
                         help="use a simulator already running with the mission (lockstep unless --realtime) "
                              "instead of starting one; the tlog is then the agent's received messages")
-    parser.add_argument("--heartbeat-timeout", type=heartbeat_timeout_arg, default=20.0, metavar="S",
-                        help="give up when no autopilot heartbeat arrives within S seconds (default 20)")
+    add_heartbeat_timeout_argument(parser)
     parser.add_argument("--sitl-arg", action="append", default=[], metavar="ARG",
                         help="extra argument for `chase sitl` (repeatable, e.g. --sitl-arg=--wind=3)")
     parser.add_argument("--no-video", action="store_true", help="skip camera.mp4")

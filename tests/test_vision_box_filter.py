@@ -345,16 +345,21 @@ def test_a_tentative_track_coasts_only_tentative_coast_frames() -> None:
         BoxFilterConfig(tentative_coast=-1)
 
 
+def _frames_coasted(f: BoxFilter, image_size: tuple[float, float] | None) -> int:
+    """Frames the filter's track is still reported once the detections stop."""
+    n = 0
+    while f.update([], image_size=image_size) is not None:
+        n += 1
+    return n
+
+
 def _coasted_after(cfg: BoxFilterConfig, det: Detection, image_size: tuple[float, float] | None,
                    hits: int = 20) -> int:
     """Frames a track of ``hits`` matches of ``det`` is still reported once the detections stop."""
     f = BoxFilter(cfg)
     for _ in range(hits):
         assert f.update([det], image_size=image_size) is not None
-    n = 0
-    while f.update([], image_size=image_size) is not None:
-        n += 1
-    return n
+    return _frames_coasted(f, image_size)
 
 
 @pytest.mark.parametrize("where, det, exits", [
@@ -379,10 +384,7 @@ def test_the_exit_rule_judges_the_last_matched_box_not_an_older_one() -> None:
     f = BoxFilter(cfg)
     for k in range(20):  # from the left edge to x = 160, 8 px a frame
         f.update([_det(8 + 8 * k, 240, w=14, h=10)], image_size=size)
-    n = 0
-    while f.update([], image_size=size) is not None:
-        n += 1
-    assert n == cfg.long_coast
+    assert _frames_coasted(f, size) == cfg.long_coast
 
 
 @pytest.mark.parametrize("bad", [{"exit_width": 1.5}, {"exit_margin": 0.5}, {"exit_coast": -1}])
