@@ -6,7 +6,8 @@ the vehicle reads (``vehicle.add_listener``) and are asked for the box once per 
 
 - ``TrackerSource``: CAMERA_TRACKING_IMAGE_STATUS from the camera component; asks for it with
   SET_MESSAGE_INTERVAL at ``rate_hz`` (how MAVLink cameras are told a rate).
-- ``VisionSource``: image transmission protocol frames (``agent.frames.FrameReceiver``), the newest
+- ``VisionSource``: image transmission protocol frames (``agent.frames.FrameReceiver``; or the
+  companion computer's own camera, ``agent.video.VideoFeed``), the newest
   frame of the step through the detector, then ``BoxFilter`` (the paper's filtered box). Optionally
   (``zoom``), while the filter tracks a small box, the detector also looks at a zoomed region around
   the box it expects (``agent.vision.roi_zoom``). With ``ego_motion`` (the default) the filter's
@@ -138,7 +139,7 @@ class VisionSource:
                  jpg_quality: int = DEFAULT_JPEG_QUALITY, max_age_steps: int = 1, box_filter: Any = None,
                  zoom: Any = None, ego_motion: EgoMotionConfig | None = EgoMotionConfig(),
                  near_detector: Any = None, near_box_px: float = NEAR_BOX_PX,
-                 weak_threshold: float | None = None, weak_candidates: int = 5) -> None:
+                 weak_threshold: float | None = None, weak_candidates: int = 5, receiver: Any = None) -> None:
         from agent.vision.box_filter import BoxFilter  # vision pieces only when frames are used
 
         self.detector = detector
@@ -153,7 +154,9 @@ class VisionSource:
         self._last_rotation: Any = None  # world-from-body at the last processed frame
         self.warps_applied = 0
         self.zoomed_passes = 0
-        self.receiver = FrameReceiver(camera_sysid, camera_compid, jpg_quality=jpg_quality)
+        # frames over MAVLink unless given another feed with the same interface (agent.video.VideoFeed)
+        self.receiver = receiver if receiver is not None else FrameReceiver(camera_sysid, camera_compid,
+                                                                            jpg_quality=jpg_quality)
         self.filter = box_filter if box_filter is not None else BoxFilter()
         self.max_age_steps = max_age_steps
         self._age = 0

@@ -8,11 +8,14 @@ vehicle is checked, and the command refuses to start (exit code 2, the reason lo
 - the vehicle reports a critical/failsafe state (HEARTBEAT system_status CRITICAL/EMERGENCY);
 - no position estimate arrives (LOCAL_POSITION_NED + ATTITUDE), so GUIDED cannot fly;
 - it is not in GUIDED and ``--no-mode-change`` forbids switching, or the mode change is refused;
-- the camera sends nothing (no tracker reports / frames);
+- the camera sends nothing (no tracker reports / frames; with ``--video``, the local camera or file
+  gives no frame);
 - it is disarmed and ``--no-arm`` is given, or arming is refused (the PreArm reasons are quoted).
 
 While flying, a mode change away from GUIDED (pilot takeover, failsafe) or a disarm stops the agent
-at once (exit code 3) and nothing more is sent. At the end (``--duration`` or Ctrl-C) the vehicle
+at once (exit code 3) and nothing more is sent. Frames come over MAVLink (a camera component, as
+the SITL's) or, with ``--video SRC``, from a camera the companion computer reads itself
+(``agent.video``): ArduPilot routes MAVLink images but has no camera of its own to send. At the end (``--duration`` or Ctrl-C) the vehicle
 is left holding in GUIDED, or told to LAND/RTL/LOITER with ``--on-exit``.
 """
 
@@ -52,6 +55,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="a cooperative intruder's sysid, for logging the true distance only")
     parser.add_argument("--source", choices=("tracker", "vision"), default="tracker")
     parser.add_argument("--detector", default=None, help="vision: detector weights, a detector.onnx or a folder holding one (default: the shipped one)")
+    parser.add_argument("--video", type=_video_arg, default=None, metavar="SRC",
+                        help="vision: frames from the companion computer's own camera instead of MAVLink image "
+                             "transmission (which ArduPilot does not implement): a device index (0 = /dev/video0), "
+                             "a file (played at its frame rate), or a stream URL OpenCV's FFmpeg backend opens "
+                             "(rtsp://...); the camera's attitude is the autopilot's ATTITUDE (agent.video)")
+    parser.add_argument("--video-loop", action="store_true",
+                        help="vision: a --video file starts again at its end (a recorded clip for a dry run)")
     add_vision_arguments(parser)
     parser.add_argument("--roi-zoom", type=float, default=0.0, metavar="FACTOR",
                         help="vision: zoom of a second detector pass around a small tracked box, e.g. 2 "
@@ -94,6 +104,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--arm-timeout", type=float, default=60.0)
 
 
+def _video_arg(text: str) -> str | int:
+    from agent.video import video_source_arg
+
+    try:
+        return video_source_arg(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def preflight(vehicle: MavlinkVehicle, source: Any, args: argparse.Namespace) -> None:
     """Raise Refused with a reason unless the vehicle can be flown; arm and take off if allowed."""
     try:
@@ -116,11 +135,16 @@ def preflight(vehicle: MavlinkVehicle, source: Any, args: argparse.Namespace) ->
         raise Refused(f"vehicle is in {mode_name(vehicle.mode)}, not GUIDED, and --no-mode-change was given")
     if not vehicle.armed and args.no_arm:
         raise Refused("vehicle is disarmed and --no-arm was given")
+    receiver = getattr(source, "receiver", None)
+    if receiver is not None and getattr(receiver, "camera_sysid", 1) is None:
+        receiver.camera_sysid = vehicle.sysid  # a camera of the companion computer's own rides on this vehicle
     source.attach(vehicle)
     deadline = time.monotonic() + args.camera_timeout
     while not source.seen_anything() and time.monotonic() < deadline:
         vehicle.pump(0.1)
     if not source.seen_anything():
+        if getattr(args, "video", None) is not None:
+            raise Refused(f"no frames from video source {args.video!r} within {args.camera_timeout:.0f} s")
         what = "CAMERA_TRACKING_IMAGE_STATUS" if args.source == "tracker" else "image frames"
         raise Refused(f"no {what} from camera {args.camera_sysid or vehicle.sysid}/{args.camera_compid} "
                       f"within {args.camera_timeout:.0f} s")
@@ -155,6 +179,9 @@ def run(args: argparse.Namespace) -> int:
     except (PolicyNotFound, ValueError) as exc:
         log.error("refusing to fly: %s", exc)
         return EXIT_REFUSED
+    if args.video is not None and args.source != "vision":
+        log.error("refusing to fly: --video gives frames for the detector: it needs --source vision")
+        return EXIT_REFUSED
     scale = _scale(args, policy)
     warn_on_camera_pitch(policy, args.camera_mount_pitch)
     warn_on_box_frame(policy, box_frame_from_args(args), level_hold_from_args(args))
@@ -180,20 +207,27 @@ def run(args: argparse.Namespace) -> int:
                 ego = None if args.no_ego_motion else EgoMotionConfig(args.camera_hfov, args.camera_mount_pitch)
                 detector, near_detector = detector_pair(args.detector, args.detector_input, args.detector_threshold,
                                                         refiner=not args.no_refiner)
-            except (FileNotFoundError, ValueError) as exc:
+                feed = None
+                if args.video is not None:
+                    from agent.video import VideoFeed
+
+                    # None until the heartbeat names the vehicle (preflight): its ATTITUDE turns the track
+                    feed = VideoFeed(args.video, camera_sysid=camera_sysid or args.sysid, loop=args.video_loop)
+            except (OSError, ValueError) as exc:  # FileNotFoundError is an OSError
                 log.error("refusing to fly with --source vision: %s", exc)
                 return EXIT_REFUSED
             source = VisionSource(detector, camera_sysid=camera_sysid or 1, camera_compid=args.camera_compid,
                                   jpg_quality=args.jpeg_quality, zoom=zoom, ego_motion=ego,
                                   box_filter=BoxFilter(box_filter_config(args.box_filter)),
                                   near_detector=near_detector,
-                                  weak_threshold=weak_threshold_or_none(args.weak_threshold))
+                                  weak_threshold=weak_threshold_or_none(args.weak_threshold), receiver=feed)
         try:
             if camera_sysid is None and args.sysid is not None:
                 _retarget_camera(source, args.sysid)
             preflight(vehicle, source, args)
         except Refused as exc:
             log.error("refusing to fly: %s", exc)
+            source.detach(vehicle)  # stop the stream asked for (or the video reader)
             return EXIT_REFUSED
         return chase(vehicle, source, policy, scale, args)
 
@@ -246,6 +280,7 @@ def chase(vehicle: MavlinkVehicle, source: Any, policy: Any, scale: ActionScale,
         log.info("interrupted")
     except VehicleTimeout as exc:
         log.error("stopping: %s", exc)
+        source.detach(vehicle)
         return EXIT_INTERRUPTED
     finally:
         log.info("%d steps, intruder in view %.0f %% of them", steps, 100.0 * seen / max(steps, 1))

@@ -1,13 +1,16 @@
-"""`chase fly` refuses to start, and says why, when the vehicle is not in a flyable state."""
+"""`chase fly` refuses to start, and says why, when the vehicle is not in a flyable state; with
+`--video` it takes its frames from a video file (agent.video) and refuses one that gives none."""
 
 from __future__ import annotations
 
 import logging
 import socket
 
+import cv2
 import pytest
 
 from fake_copter import FakeCopter
+from video_helpers import red_frames, write_video
 
 from chase.cli import main
 
@@ -123,3 +126,40 @@ def test_fly_flies_with_the_level_box_of_a_16_9_tracker_camera() -> None:
         assert _fly(port, "--level-box", "--camera-aspect", "16:9", "--duration", "0.5") == 0
     finally:
         fake.close()
+
+
+def test_fly_takes_its_frames_from_a_video_file_and_refuses_a_bad_one(tmp_path, caplog) -> None:
+    path = write_video(tmp_path / "red.avi", red_frames(30), fps=30.0)
+    port = _free_port()
+    fake = FakeCopter(port).start()  # a copter with no camera frames of its own
+    try:
+        with caplog.at_level(logging.INFO):
+            assert _fly(port, "--source", "vision", "--video", str(path)) == 0, _refusal(caplog)
+        assert fake.armed and 22 in fake.commands
+        caplog.clear()
+        assert _fly(port, "--video", str(path)) == 2  # frames are for the detector
+        assert "needs --source vision" in _refusal(caplog)
+        caplog.clear()
+        assert _fly(port, "--source", "vision", "--video", str(tmp_path / "none.avi")) == 2
+        assert "cannot open video source" in _refusal(caplog)
+    finally:
+        fake.close()
+
+
+def test_fly_refuses_a_video_that_gives_no_frame_and_one_that_is_not_a_video(tmp_path, caplog) -> None:
+    empty = tmp_path / "empty.avi"  # a container with no frame in it: it opens, and delivers nothing
+    writer = cv2.VideoWriter(str(empty), cv2.VideoWriter_fourcc(*"MJPG"), 30.0, (160, 120))
+    writer.release()
+    not_video = tmp_path / "broken.avi"
+    not_video.write_bytes(b"RIFF" + bytes(200))
+    port = _free_port()
+    fake = FakeCopter(port).start()
+    try:
+        assert _fly(port, "--source", "vision", "--video", str(empty), "--camera-timeout", "0.5") == 2
+        assert "no frames from video source" in _refusal(caplog)
+        caplog.clear()
+        assert _fly(port, "--source", "vision", "--video", str(not_video)) == 2
+        assert "cannot open video source" in _refusal(caplog)
+    finally:
+        fake.close()
+    assert 22 not in fake.commands  # never told to take off

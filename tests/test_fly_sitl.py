@@ -1,4 +1,5 @@
-"""`chase fly` in real time against the free-running SITL: refuses when told not to change mode, else flies."""
+"""`chase fly` in real time against the free-running SITL: refuses when told not to change mode, else
+flies, with the camera's tracker or with frames from a video file (`--video`, a companion camera)."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ import logging
 import pytest
 
 from sitl_helpers import sitl, sitl_available
+from video_helpers import rendered_chase_video
 
 from chase.cli import main
 
@@ -23,8 +25,17 @@ def test_fly_refuses_then_chases_in_the_running_sitl(tmp_path, caplog) -> None:
         errors = " ".join(r.getMessage() for r in caplog.records if r.levelno >= logging.ERROR)
         assert rc == 2 and "STABILIZE, not GUIDED, and --no-mode-change" in errors
         caplog.clear()
-        rc = main(["fly", "--connect", url, "--policy", "pid", "--duration", "4", "--takeoff-alt", "5",
-                   "--arm-timeout", "90", "--intruder-sysid", "2", "--on-exit", "land"])
+        # A companion camera's recording instead of the SITL's frames: arms, takes off, flies, holds.
+        video, _ = rendered_chase_video(tmp_path / "chase.avi", frames=48)
+        with caplog.at_level(logging.INFO, logger="agent.fly"):
+            rc = main(["fly", "--connect", url, "--policy", "shipped", "--source", "vision", "--video", str(video),
+                       "--video-loop", "--duration", "3", "--takeoff-alt", "5", "--arm-timeout", "90", "--on-exit", "hold"])
+        assert rc == 0, " ".join(r.getMessage() for r in caplog.records)
+        seen = [r.getMessage() for r in caplog.records if "intruder in view" in r.getMessage()]
+        assert seen and not seen[-1].endswith("in view 0 % of them"), seen
+        caplog.clear()
+        rc = main(["fly", "--connect", url, "--policy", "pid", "--duration", "4", "--no-arm",
+                   "--intruder-sysid", "2", "--on-exit", "land"])  # already flying: no arming, no takeoff
         assert rc == 0, " ".join(r.getMessage() for r in caplog.records)
     finally:
         proc.stop()
