@@ -155,6 +155,7 @@ class ChaseEnv(gym.Env):
         self._connected = False
         self._obs: np.ndarray | None = None
         self._pending_step = False
+        self._setpoint: tuple[float, float, float, float] | None = None  # the last one sent
         self._next_tick = 0.0
         self.episode_seed: int | None = None
         self.sitl: Any = None  # the SITL child process when one was started for this env
@@ -225,6 +226,7 @@ class ChaseEnv(gym.Env):
         cmd = self.config.altitude_floor.limit(scale_action(clip_action(action), self.config.action_scale),
                                                self.vehicle.telemetry.altitude_m)
         setpoint = (cmd.forward_mps, cmd.right_mps, cmd.down_mps, cmd.yaw_rate_rads)
+        self._setpoint = setpoint
         if self.config.lockstep:
             self.vehicle.begin_advance(self._period_ms, setpoint=setpoint)
         else:
@@ -251,6 +253,7 @@ class ChaseEnv(gym.Env):
         truncated = outcome.truncated and not terminated
         info = self._info(box, rel, outcome)
         info["failure"] = failure
+        info["setpoint"] = self._setpoint  # what was sent for this step: forward, right, down m/s, yaw rate rad/s
         return self._obs, float(outcome.terms.total), bool(terminated), bool(truncated), info
 
     def close(self) -> None:

@@ -24,7 +24,8 @@ from __future__ import annotations
 import argparse
 import logging
 import time
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, Protocol
 
 from agent import mavlink_numbers as wc
 from agent.action import ActionScale, AltitudeFloor, min_altitude_arg, scale_action
@@ -44,6 +45,31 @@ ON_EXIT_MODES = {"land": wc.MODE_LAND, "rtl": wc.MODE_RTL, "loiter": wc.MODE_LOI
 
 class Refused(Exception):
     """The vehicle is not in a state the agent may fly; the message says why."""
+
+
+@dataclass(frozen=True)
+class FlightStep:
+    """One control step of a flight, for a recorder: the setpoint sent, then the box seen after it
+    (the order of ``ChaseEnv.step``'s info)."""
+
+    step: int  # 1-based
+    wall_s: float  # since the chase began
+    setpoint: tuple[float, float, float, float]  # forward, right, down m/s; yaw rate rad/s (+ = clockwise)
+    box: tuple[float, float, float, float] | None  # the camera path's normalised box (None: not in view)
+    frame: Any = None  # vision: the newest frame (agent.frames.Frame), else None
+
+
+class FlightRecorder(Protocol):
+    """What ``run`` tells a recorder (``chase fly --out``: chase.fly_record), so the agent stays free of it."""
+
+    def attach(self, vehicle: MavlinkVehicle) -> None:
+        """The vehicle is connected (before the pre-flight checks)."""
+
+    def step(self, vehicle: MavlinkVehicle, step: FlightStep) -> None:
+        """One control step has been flown."""
+
+    def close(self, code: int, problem: str | None) -> None:
+        """The flight is over with exit ``code``; ``problem``: why it stopped early, if it did."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -167,7 +193,7 @@ def _scale(args: argparse.Namespace, policy: Any) -> ActionScale:
     return ActionScale(**meta["action_scale"]) if "action_scale" in meta else ActionScale()
 
 
-def run(args: argparse.Namespace) -> int:
+def run(args: argparse.Namespace, recorder: FlightRecorder | None = None) -> int:
     from agent.config import (aim_offset_from_args, approach_brake_from_args, box_frame_from_args, level_hold_from_args,
                               pid_gains_from_args, search_gains_from_args, warn_on_box_frame, warn_on_camera_pitch)
     from agent.policy import PolicyNotFound, load_policy
@@ -221,15 +247,27 @@ def run(args: argparse.Namespace) -> int:
                                   box_filter=BoxFilter(box_filter_config(args.box_filter)),
                                   near_detector=near_detector,
                                   weak_threshold=weak_threshold_or_none(args.weak_threshold), receiver=feed)
+        code, problem = EXIT_REFUSED, None
+        if recorder is not None:
+            recorder.attach(vehicle)
         try:
-            if camera_sysid is None and args.sysid is not None:
-                _retarget_camera(source, args.sysid)
-            preflight(vehicle, source, args)
-        except Refused as exc:
-            log.error("refusing to fly: %s", exc)
-            source.detach(vehicle)  # stop the stream asked for (or the video reader)
-            return EXIT_REFUSED
-        return chase(vehicle, source, policy, scale, args)
+            try:
+                if camera_sysid is None and args.sysid is not None:
+                    _retarget_camera(source, args.sysid)
+                preflight(vehicle, source, args)
+            except Refused as exc:
+                log.error("refusing to fly: %s", exc)
+                source.detach(vehicle)  # stop the stream asked for (or the video reader)
+                problem = f"refused: {exc}"
+                return EXIT_REFUSED
+            code, problem = chase(vehicle, source, policy, scale, args, recorder)
+            return code
+        except Exception as exc:  # a vehicle that refused a command mid-flight, ...: recorded, then raised
+            code, problem = 1, f"{type(exc).__name__}: {exc}"
+            raise
+        finally:
+            if recorder is not None:
+                recorder.close(code, problem)
 
 
 def _retarget_camera(source: Any, sysid: int) -> None:
@@ -237,8 +275,10 @@ def _retarget_camera(source: Any, sysid: int) -> None:
     reader.camera_sysid = sysid
 
 
-def chase(vehicle: MavlinkVehicle, source: Any, policy: Any, scale: ActionScale, args: argparse.Namespace) -> int:
-    """The real-time loop: one setpoint per control period until --duration, Ctrl-C or an interruption."""
+def chase(vehicle: MavlinkVehicle, source: Any, policy: Any, scale: ActionScale, args: argparse.Namespace,
+          recorder: FlightRecorder | None = None) -> tuple[int, str | None]:
+    """The real-time loop: one setpoint per control period until --duration, Ctrl-C or an interruption.
+    Returns (exit code, why it stopped early or None)."""
     builder = ObservationBuilder(scale)
     floor = AltitudeFloor(min_m=args.min_altitude)
     t = vehicle.telemetry
@@ -258,6 +298,7 @@ def chase(vehicle: MavlinkVehicle, source: Any, policy: Any, scale: ActionScale,
     start = next_tick = time.monotonic()
     steps = seen = 0
     code = 0
+    problem: str | None = None
     log.info("chasing (policy %s, %s source, %.0f Hz%s)", args.policy, args.source, 1.0 / period,
              ", the PID searching" if getattr(args, "search", "policy") == "pid" else "")
     try:
@@ -268,7 +309,8 @@ def chase(vehicle: MavlinkVehicle, source: Any, policy: Any, scale: ActionScale,
                 code = EXIT_INTERRUPTED
                 break
             cmd = floor.limit(scale_action(policy.act(obs), scale), t.altitude_m)
-            vehicle.send_velocity_body(cmd.forward_mps, cmd.right_mps, cmd.down_mps, cmd.yaw_rate_rads)
+            setpoint = (cmd.forward_mps, cmd.right_mps, cmd.down_mps, cmd.yaw_rate_rads)
+            vehicle.send_velocity_body(*setpoint)
             next_tick += period
             vehicle.pump(max(0.0, next_tick - time.monotonic()))
             vehicle.check_link()
@@ -276,12 +318,15 @@ def chase(vehicle: MavlinkVehicle, source: Any, policy: Any, scale: ActionScale,
             seen += box is not None
             steps += 1
             obs = builder.step(observed(box), t.velocity_ned, t.yaw)
+            if recorder is not None:
+                recorder.step(vehicle, FlightStep(steps, time.monotonic() - start, setpoint, box,
+                                                  getattr(source, "last_frame", None)))
     except KeyboardInterrupt:
         log.info("interrupted")
     except VehicleTimeout as exc:
         log.error("stopping: %s", exc)
         source.detach(vehicle)
-        return EXIT_INTERRUPTED
+        return EXIT_INTERRUPTED, str(exc)
     finally:
         log.info("%d steps, intruder in view %.0f %% of them", steps, 100.0 * seen / max(steps, 1))
         if getattr(policy, "search_steps", None) is not None:
@@ -291,7 +336,7 @@ def chase(vehicle: MavlinkVehicle, source: Any, policy: Any, scale: ActionScale,
     if code == 0:
         _on_exit(vehicle, args.on_exit)
     source.detach(vehicle)
-    return code
+    return code, problem
 
 
 def _on_exit(vehicle: MavlinkVehicle, what: str) -> None:

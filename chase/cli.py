@@ -20,7 +20,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "detector": ("agent.vision.cli", "train or evaluate the intruder detector"),
     "train": ("agent.train", "train the DDPG chaser against the SITL"),
     "eval": ("agent.evaluate", "evaluate a chaser policy"),
-    "fly": ("agent.fly", "fly a chaser policy against any MAVLink vehicle in real time"),
+    "fly": ("chase.fly", "fly a chaser policy against any MAVLink vehicle in real time"),
     "plots": ("agent.plots", "draw the paper's figures from a run folder"),
     "replay": ("chase.replay", "replay scripted intruder missions against a policy"),
     "tally": ("chase.tally", "merge chunked evaluations into one summary; compare two, paired by episode"),

@@ -276,7 +276,7 @@ def run_replay(prep: PreparedReplay, policy: Any, trained_scale: Any = None) -> 
                     intruder_yaw_rad=None if it is None else it.yaw,
                     distance_m=info["distance_m"], box=_tuple(info["box"]), centring_error=info["centring_error"],
                     align=float(info["align"]), track=float(info["track"]), penalty=float(info["penalty"]),
-                    reward=float(reward), evading=evading.value)
+                    reward=float(reward), evading=evading.value, setpoint=_tuple(info.get("setpoint")))
                 records.append(rec)
                 steplog.write(rec)
                 if video is not None:

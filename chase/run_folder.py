@@ -44,13 +44,15 @@ COLLISION_DISTANCE_M = 0.5  # a step closer than this counts as a collision (the
 LOST_STEPS = 50  # this many consecutive steps out of view = the intruder is lost (the paper's end condition)
 
 # Positions are true NED metres about home (telemetry of sysid 1 and 2); yaw in degrees (file boundary);
-# box_* the normalised box (0..1, y down) the policy saw; empty cells = not available.
+# box_* the normalised box (0..1, y down) the policy saw; cmd_* the body-frame velocity + yaw-rate
+# setpoint sent after it (yaw rate in deg/s, + = clockwise); empty cells = not available.
 STEP_COLUMNS = (
     "step", "time_s",
     "chaser_n", "chaser_e", "chaser_d", "chaser_yaw_deg",
     "intruder_n", "intruder_e", "intruder_d", "intruder_yaw_deg",
     "distance_m", "box_x0", "box_y0", "box_x1", "box_y1", "in_view", "centring_error",
     "align", "track", "penalty", "reward", "evading",
+    "cmd_forward_mps", "cmd_right_mps", "cmd_down_mps", "cmd_yaw_rate_degs",
 )
 
 
@@ -72,6 +74,7 @@ class StepRecord:
     penalty: float
     reward: float
     evading: bool | None = None
+    setpoint: tuple[float, float, float, float] | None = None  # forward, right, down m/s; yaw rate rad/s
 
     @property
     def in_view(self) -> bool:
@@ -81,6 +84,7 @@ class StepRecord:
         c = self.chaser_ned or (None, None, None)
         i = self.intruder_ned or (None, None, None)
         b = self.box or (None, None, None, None)
+        sp = self.setpoint or (None, None, None, None)
         deg = lambda a: None if a is None else math.degrees(a)  # noqa: E731
         return {
             "step": self.step, "time_s": self.time_s,
@@ -90,6 +94,8 @@ class StepRecord:
             "distance_m": self.distance_m, "box_x0": b[0], "box_y0": b[1], "box_x1": b[2], "box_y1": b[3],
             "in_view": self.in_view, "centring_error": self.centring_error, "align": self.align,
             "track": self.track, "penalty": self.penalty, "reward": self.reward, "evading": self.evading,
+            "cmd_forward_mps": sp[0], "cmd_right_mps": sp[1], "cmd_down_mps": sp[2],
+            "cmd_yaw_rate_degs": deg(sp[3]),
         }
 
 

@@ -7,6 +7,7 @@ import logging
 import socket
 
 import cv2
+import numpy as np
 import pytest
 
 from fake_copter import FakeCopter
@@ -163,3 +164,57 @@ def test_fly_refuses_a_video_that_gives_no_frame_and_one_that_is_not_a_video(tmp
     finally:
         fake.close()
     assert 22 not in fake.commands  # never told to take off
+
+
+def test_fly_out_writes_the_flights_run_folder(tmp_path) -> None:
+    import json
+
+    from pymavlink import mavutil
+
+    from chase.run_folder import STEP_COLUMNS, read_steps
+
+    out = tmp_path / "flight"
+    port = _free_port()
+    fake = FakeCopter(port).start()
+    try:
+        assert _fly(port, "--out", str(out), "--duration", "1.0") == 0
+    finally:
+        fake.close()
+    steps = read_steps(out / "steps.csv")
+    n = len(steps["step"])
+    assert 5 <= n <= 12 and list(steps["step"]) == list(range(1, n + 1))  # 10 Hz for 1 s
+    assert tuple(steps) == STEP_COLUMNS
+    assert np.isfinite(steps["cmd_forward_mps"]).all() and np.isfinite(steps["cmd_yaw_rate_degs"]).all()
+    assert np.isfinite(steps["chaser_n"]).all() and np.all(np.diff(steps["time_s"]) > 0)
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["steps"] == n and metrics["exit_code"] == 0 and metrics["failure"] is None
+    assert metrics["mission"] == "flight" and metrics["camera"] == "tracker" and metrics["lockstep"] is False
+    for name in ("trajectories.png", "timeseries.png"):
+        assert (out / name).stat().st_size > 1000
+    video = cv2.VideoCapture(str(out / "camera.mp4"))
+    assert int(video.get(cv2.CAP_PROP_FRAME_COUNT)) == n  # one frame per control step
+    tlog = mavutil.mavlink_connection(str(out / "agent.tlog"))
+    types = set()
+    while (msg := tlog.recv_match(blocking=False)) is not None:
+        types.add(msg.get_type())
+    assert {"HEARTBEAT", "COMMAND_ACK", "CAMERA_TRACKING_IMAGE_STATUS"} <= types, types
+
+
+def test_fly_out_records_a_refusal_and_a_video_flight(tmp_path) -> None:
+    import json
+
+    port = _free_port()
+    fake = FakeCopter(port).start()
+    path = write_video(tmp_path / "red.avi", red_frames(30), fps=30.0)
+    try:
+        assert _fly(port, "--out", str(tmp_path / "refused"), "--no-arm") == 2
+        assert _fly(port, "--out", str(tmp_path / "video"), "--source", "vision", "--video", str(path)) == 0
+        assert _fly(port, "--out", str(tmp_path / "never"), "--video", str(path)) == 2  # refused before connecting
+    finally:
+        fake.close()
+    refused = json.loads((tmp_path / "refused" / "metrics.json").read_text())
+    assert refused["exit_code"] == 2 and "disarmed and --no-arm" in refused["failure"] and refused["steps"] == 0
+    flown = json.loads((tmp_path / "video" / "metrics.json").read_text())
+    assert flown["exit_code"] == 0 and flown["camera_frames"] > 0 and flown["camera"] == "vision"
+    assert flown["video_source"] == str(path)
+    assert not (tmp_path / "never").exists()  # nothing was flown or connected to: no folder

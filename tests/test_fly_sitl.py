@@ -3,6 +3,7 @@ flies, with the camera's tracker or with frames from a video file (`--video`, a 
 
 from __future__ import annotations
 
+import json
 import logging
 
 import pytest
@@ -29,8 +30,12 @@ def test_fly_refuses_then_chases_in_the_running_sitl(tmp_path, caplog) -> None:
         video, _ = rendered_chase_video(tmp_path / "chase.avi", frames=48)
         with caplog.at_level(logging.INFO, logger="agent.fly"):
             rc = main(["fly", "--connect", url, "--policy", "shipped", "--source", "vision", "--video", str(video),
-                       "--video-loop", "--duration", "3", "--takeoff-alt", "5", "--arm-timeout", "90", "--on-exit", "hold"])
+                       "--video-loop", "--duration", "3", "--takeoff-alt", "5", "--arm-timeout", "90", "--on-exit", "hold",
+                       "--intruder-sysid", "2", "--out", str(tmp_path / "flight")])
         assert rc == 0, " ".join(r.getMessage() for r in caplog.records)
+        metrics = json.loads((tmp_path / "flight" / "metrics.json").read_text())  # the flight's run folder
+        assert metrics["exit_code"] == 0 and metrics["camera_frames"] > 0 and metrics["steps"] >= 20
+        assert metrics["mean_distance_m"] is not None and 0 < metrics["mean_distance_m"] < 100  # the SITL's intruder
         seen = [r.getMessage() for r in caplog.records if "intruder in view" in r.getMessage()]
         assert seen and not seen[-1].endswith("in view 0 % of them"), seen
         caplog.clear()
