@@ -27,6 +27,8 @@ import time
 from dataclasses import dataclass
 from typing import Any, Protocol
 
+import numpy as np
+
 from agent import mavlink_numbers as wc
 from agent.action import ActionScale, AltitudeFloor, min_altitude_arg, scale_action
 from agent.boxsource import TrackerSource, VisionSource
@@ -120,6 +122,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--min-altitude", type=min_altitude_arg, default=3.0, metavar="M",
                         help="never command a descent below M metres above home; below it, climb (default 3; "
                              "0: off). An intruder that lands would otherwise be followed into the ground")
+    from agent.leash import leash_range_arg, max_altitude_arg
+
+    parser.add_argument("--leash", type=leash_range_arg, default=0.0, metavar="M",
+                        help="never command the chaser farther than M metres horizontally from where the chase "
+                             "began: the speed outwards is capped so it can stop in time, and past M it comes "
+                             "back (agent.leash; default 0: off). Set the autopilot's fence too")
+    parser.add_argument("--max-altitude", type=max_altitude_arg, default=0.0, metavar="M",
+                        help="never command a climb above M metres above home, the same way (default 0: off)")
     parser.add_argument("--takeoff-alt", type=float, default=10.0, help="metres above home if it must take off")
     parser.add_argument("--no-mode-change", action="store_true", help="refuse unless already in GUIDED")
     parser.add_argument("--no-arm", action="store_true", help="refuse unless already armed and flying")
@@ -279,11 +289,19 @@ def chase(vehicle: MavlinkVehicle, source: Any, policy: Any, scale: ActionScale,
           recorder: FlightRecorder | None = None) -> tuple[int, str | None]:
     """The real-time loop: one setpoint per control period until --duration, Ctrl-C or an interruption.
     Returns (exit code, why it stopped early or None)."""
+    from agent.leash import Leash
+
     builder = ObservationBuilder(scale)
     floor = AltitudeFloor(min_m=args.min_altitude)
+    leash = Leash(max_range_m=getattr(args, "leash", 0.0), max_altitude_m=getattr(args, "max_altitude", 0.0))
     t = vehicle.telemetry
-    policy.reset()
-    source.reset()
+    anchor = None if t.position_ned is None else np.array(t.position_ned[:2], float)  # where the chase began
+    if leash.active:
+        parts = [f"ceiling {leash.max_altitude_m:g} m above home"] if leash.max_altitude_m else []
+        if leash.max_range_m:
+            parts.insert(0, f"{leash.max_range_m:g} m from N {anchor[0]:.1f} E {anchor[1]:.1f}" if anchor is not None
+                         else "no range: no position to anchor it")
+        log.info("leash: %s", ", ".join(parts))
 
     def observed(box: Any) -> Any:  # --level-box: the box a held camera would see (agent.level_box)
         if getattr(args, "level_box", None) is None:
@@ -296,7 +314,7 @@ def chase(vehicle: MavlinkVehicle, source: Any, policy: Any, scale: ActionScale,
     obs = builder.reset(observed(source.box()), t.velocity_ned, t.yaw)
     period = args.control_period
     start = next_tick = time.monotonic()
-    steps = seen = 0
+    steps = seen = leashed = 0
     code = 0
     problem: str | None = None
     log.info("chasing (policy %s, %s source, %.0f Hz%s)", args.policy, args.source, 1.0 / period,
@@ -309,6 +327,11 @@ def chase(vehicle: MavlinkVehicle, source: Any, policy: Any, scale: ActionScale,
                 code = EXIT_INTERRUPTED
                 break
             cmd = floor.limit(scale_action(policy.act(obs), scale), t.altitude_m)
+            if leash.active:
+                offset = None if anchor is None or t.position_ned is None else t.position_ned[:2] - anchor
+                held = leash.limit(cmd, t.yaw, offset, t.altitude_m)
+                leashed += held is not cmd
+                cmd = held
             setpoint = (cmd.forward_mps, cmd.right_mps, cmd.down_mps, cmd.yaw_rate_rads)
             vehicle.send_velocity_body(*setpoint)
             next_tick += period
@@ -329,6 +352,8 @@ def chase(vehicle: MavlinkVehicle, source: Any, policy: Any, scale: ActionScale,
         return EXIT_INTERRUPTED, str(exc)
     finally:
         log.info("%d steps, intruder in view %.0f %% of them", steps, 100.0 * seen / max(steps, 1))
+        if leash.active:
+            log.info("the leash shaped %d setpoints", leashed)
         if getattr(policy, "search_steps", None) is not None:
             log.info("the PID searched on %d of them", policy.search_steps)
             if getattr(policy, "coast_steps", 0):

@@ -107,6 +107,7 @@ class FlightRecord:
                        extra={"exit_code": code, "connect": a.connect, "video_source": _plain(getattr(a, "video", None)),
                               "camera_frames": self.frames_seen, "search": getattr(a, "search", "policy"),
                               "level_box": getattr(a, "level_box", None), "min_altitude_m": a.min_altitude,
+                              "leash_m": getattr(a, "leash", 0.0), "max_altitude_m": getattr(a, "max_altitude", 0.0),
                               "intruder_sysid": a.intruder_sysid, "tlog": AGENT_TLOG})
         write_metrics(self.out_dir / METRICS_JSON, metrics, info)
         if self.plots and len(cols.get("step", ())):

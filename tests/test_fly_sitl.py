@@ -6,12 +6,14 @@ from __future__ import annotations
 import json
 import logging
 
+import numpy as np
 import pytest
 
 from sitl_helpers import sitl, sitl_available
 from video_helpers import rendered_chase_video
 
 from chase.cli import main
+from chase.run_folder import read_steps
 
 pytestmark = pytest.mark.slow
 
@@ -31,11 +33,15 @@ def test_fly_refuses_then_chases_in_the_running_sitl(tmp_path, caplog) -> None:
         with caplog.at_level(logging.INFO, logger="agent.fly"):
             rc = main(["fly", "--connect", url, "--policy", "shipped", "--source", "vision", "--video", str(video),
                        "--video-loop", "--duration", "3", "--takeoff-alt", "5", "--arm-timeout", "90", "--on-exit", "hold",
-                       "--intruder-sysid", "2", "--out", str(tmp_path / "flight")])
+                       "--intruder-sysid", "2", "--out", str(tmp_path / "flight"), "--leash", "0.7"])
         assert rc == 0, " ".join(r.getMessage() for r in caplog.records)
         metrics = json.loads((tmp_path / "flight" / "metrics.json").read_text())  # the flight's run folder
         assert metrics["exit_code"] == 0 and metrics["camera_frames"] > 0 and metrics["steps"] >= 20
         assert metrics["mean_distance_m"] is not None and 0 < metrics["mean_distance_m"] < 100  # the SITL's intruder
+        steps = read_steps(tmp_path / "flight" / "steps.csv")
+        ne = np.column_stack([steps["chaser_n"], steps["chaser_e"]])
+        reach = float(np.max(np.linalg.norm(ne - ne[0], axis=1)))
+        assert reach < 1.4, reach  # unleashed it flies 2.5 m after the clip's intruder in these 3 s
         seen = [r.getMessage() for r in caplog.records if "intruder in view" in r.getMessage()]
         assert seen and not seen[-1].endswith("in view 0 % of them"), seen
         caplog.clear()
