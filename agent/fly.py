@@ -13,10 +13,15 @@ vehicle is checked, and the command refuses to start (exit code 2, the reason lo
 - it is disarmed and ``--no-arm`` is given, or arming is refused (the PreArm reasons are quoted).
 
 While flying, a mode change away from GUIDED (pilot takeover, failsafe) or a disarm stops the agent
-at once (exit code 3) and nothing more is sent. Frames come over MAVLink (a camera component, as
-the SITL's) or, with ``--video SRC``, from a camera the companion computer reads itself
-(``agent.video``): ArduPilot routes MAVLink images but has no camera of its own to send. At the end (``--duration`` or Ctrl-C) the vehicle
+at once (exit code 3) and nothing more is sent. At the end (``--duration`` or Ctrl-C) the vehicle
 is left holding in GUIDED, or told to LAND/RTL/LOITER with ``--on-exit``.
+
+Frames come over MAVLink (a camera component, as the SITL's) or, with ``--video SRC``, from a camera
+the companion computer reads itself (``agent.video``): ArduPilot routes MAVLink images but has no
+camera of its own to send. ``--leash`` / ``--max-altitude`` shape every setpoint so the chaser stays
+within a range of where the chase began and under a ceiling (``agent.leash``), as
+``--min-altitude`` keeps it above a floor. ``run(args, recorder)`` reports the flight, step by
+step, to a ``FlightRecorder`` (``chase fly --out``: ``chase.fly_record``).
 """
 
 from __future__ import annotations
@@ -272,8 +277,9 @@ def run(args: argparse.Namespace, recorder: FlightRecorder | None = None) -> int
                 return EXIT_REFUSED
             code, problem = chase(vehicle, source, policy, scale, args, recorder)
             return code
-        except Exception as exc:  # a vehicle that refused a command mid-flight, ...: recorded, then raised
-            code, problem = 1, f"{type(exc).__name__}: {exc}"
+        except BaseException as exc:  # a command refused mid-flight, a SIGTERM (SystemExit): recorded, then raised
+            code = exc.code if isinstance(exc, SystemExit) and isinstance(exc.code, int) else 1
+            problem = f"{type(exc).__name__}: {exc}"
             raise
         finally:
             if recorder is not None:
@@ -302,6 +308,8 @@ def chase(vehicle: MavlinkVehicle, source: Any, policy: Any, scale: ActionScale,
             parts.insert(0, f"{leash.max_range_m:g} m from N {anchor[0]:.1f} E {anchor[1]:.1f}" if anchor is not None
                          else "no range: no position to anchor it")
         log.info("leash: %s", ", ".join(parts))
+    policy.reset()
+    source.reset()
 
     def observed(box: Any) -> Any:  # --level-box: the box a held camera would see (agent.level_box)
         if getattr(args, "level_box", None) is None:
