@@ -10,7 +10,7 @@ import time
 import numpy as np
 import pytest
 
-from video_helpers import MjpegServer, red_frames, rendered_chase_video, write_video
+from video_helpers import MjpegServer, read_stamp, red_frames, rendered_chase_video, write_video
 
 from agent.video import VideoFeed, video_source_arg
 
@@ -84,7 +84,8 @@ def test_a_live_http_stream_is_read_as_it_comes_and_reopened_when_it_stops() -> 
     assert feed.reopened >= 1 and feed.stats.completed >= 30 and feed.stats.dropped >= 1
     indices = [f.index for f in frames]  # only the newest four waited
     assert len(indices) == 4 and indices == list(range(indices[0], indices[0] + 4)) and indices[-1] >= 30
-    r, g, b = (int(v) for v in frames[-1].image[5, 150])
+    r, g, b = (int(v) for v in frames[-1].image[100, 150])
+    assert read_stamp(frames[-1].image) == (indices[-1] - 1) % 20  # each connection counts from 0
     assert r > 200 and g < 50 and b < 50
     assert not feed.ended  # a live source that stops is not over
 
