@@ -65,6 +65,9 @@ class Arming:
             failures.append(est)
         if ap.failsafe.battery_level > 0:
             failures.append("Battery failsafe")
+        fence = ap.fence.prearm_failure(now_s)
+        if fence is not None:
+            failures.append(fence)
         if ap.flightmode.has_manual_throttle and throttle_control_in(ap.rc[2]) > 0.0:
             failures.append("Throttle too high")
         return failures

@@ -48,6 +48,7 @@ from autopilot_bridge.control.position import GRAVITY, PosControl
 from autopilot_bridge.control.rate import RateControl
 from autopilot_bridge.estimator import Estimator
 from autopilot_bridge.failsafe import Failsafes
+from autopilot_bridge.fence import Fence
 from autopilot_bridge.modes import MODE_NAMES, ModeNumber
 from autopilot_bridge.mission_items import MissionCommand
 from autopilot_bridge.modes.auto import ModeAuto
@@ -119,6 +120,7 @@ class Autopilot:
         self.estimator = Estimator(params, boot_time_s)
         self.battery = Battery(params)
         self.failsafe = Failsafes(self)
+        self.fence = Fence(self)
         self.arming = Arming(self)
         self.nav = NavState()
         self.rc: list[int] = [1500, 1500, 1000, 1500, 1800, 1000, 1000, 1000]  # SITL RC defaults
@@ -222,6 +224,7 @@ class Autopilot:
         self._update_land_detector(dt)
         self._learn_hover(dt)
         self._auto_disarm_check(now_s)
+        self.fence.update(now_s)  # 25 Hz, as Copter's scheduler runs fence_check
         self._house_tick -= 1
         if self._house_tick <= 0:
             self._house_tick = self._house_div
@@ -592,6 +595,7 @@ class Autopilot:
             self.send_text(SEVERITY_WARNING, text)
             return text
         self.log.info("mode %s", new.name)
+        self.fence.manual_recovery_start(self.now)  # any mode change after a breach (Copter::set_mode)
         return None
 
     def set_mode_internal(self, number: ModeNumber) -> bool:
@@ -705,6 +709,7 @@ class Autopilot:
         self._read_nav(self.vehicle.state)
         n = self.nav
         self.failsafe.reset()
+        self.fence.reset()
         self.battery.reset()
         self.arming.reset()
         self.rate.reset()

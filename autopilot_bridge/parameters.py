@@ -176,6 +176,9 @@ DEFAULT_PARAMS: tuple[ParamDef, ...] = (
     _p("FENCE_ALT_MAX", 100, REAL32, 10, 1000, "m"),
     _p("FENCE_RADIUS", 150, REAL32, 30, 10000, "m"),
     _p("FENCE_MARGIN", 2, REAL32, 1, 10, "m"),
+    # avoidance (AC_Avoid): bit 0 stops GUIDED velocity targets at the fence (autopilot_bridge/fence.py)
+    _p("AVOID_ENABLE", 3, INT8, 0, 7),
+    _p("AVOID_BEHAVE", 0, INT8, 0, 1, desc="0 slide (modelled), 1 stop (not modelled: slides)"),
     # telemetry stream rates on SERIAL0 (Copter default 0 Hz for every group)
     *(_p(f"SR{link}_{group}", 0, INT16, 0, 400, "Hz")
       for link in (0, 1, 2)

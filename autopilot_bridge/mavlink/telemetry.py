@@ -126,17 +126,26 @@ def vfr_hud(v: VehicleView, now: float, c: Context) -> MAVLinkMessage:
 
 
 def sys_status(v: VehicleView, now: float, c: Context) -> MAVLinkMessage:
-    # The fence is off (not present, not enabled) and so not failed: its health bit is set, as
-    # GCS_Common does; without it MAVProxy reports "fence breach".
+    # The fence's bit (AC_Fence::sys_status_*): present with a fence type set, enabled with
+    # FENCE_ENABLE and an action, unhealthy while breached. Off, it is not failed, so healthy, as
+    # GCS_Common sends it; without that MAVProxy reports "fence breach".
     health = SENSORS | M.MAV_SYS_STATUS_GEOFENCE
     if not v.position_ok(now):
         health &= ~(M.MAV_SYS_STATUS_AHRS | M.MAV_SYS_STATUS_SENSOR_GPS)
     present = SENSORS | PREARM
+    enabled = present
+    fence = getattr(v.ap, "fence", None)
+    if fence is not None and fence.present:
+        present |= M.MAV_SYS_STATUS_GEOFENCE
+        if fence.enabled and int(v.ap.params["FENCE_ACTION"]) != 0:
+            enabled |= M.MAV_SYS_STATUS_GEOFENCE
+        if fence.breaches:
+            health &= ~M.MAV_SYS_STATUS_GEOFENCE
     if v.prearm_ok(now):
         health |= PREARM
     b = v.battery
     return M.MAVLink_sys_status_message(
-        present, present, health, 250, _i(b.voltage * 1000, 0, 65535), _i(b.current_a * 100, -1, 32767),
+        present, enabled, health, 250, _i(b.voltage * 1000, 0, 65535), _i(b.current_a * 100, -1, 32767),
         b.remaining_pct, 0, min(c.comm_errors(), 65535), 0, 0, 0, 0, 0, 0, 0)
 
 
@@ -273,7 +282,14 @@ def nav_controller_output(v: VehicleView, now: float, c: Context) -> MAVLinkMess
 
 
 def fence_status(v: VehicleView, now: float, c: Context) -> MAVLinkMessage | None:
-    return None  # only with FENCE_ENABLE, which is off by default
+    fence = getattr(v.ap, "fence", None)
+    if fence is None or not fence.enabled:
+        return None  # only with FENCE_ENABLE (GCS_MAVLINK::send_fence_status), off by default
+    mitigation = M.FENCE_MITIGATE_UNKNOWN
+    if fence.avoidance_on():
+        mitigation = M.FENCE_MITIGATE_VEL_LIMIT if fence.limiting else M.FENCE_MITIGATE_NONE
+    return M.MAVLink_fence_status_message(int(fence.breaches != 0), fence.breach_count, fence.breach_type(),
+                                          fence.breach_time_ms, mitigation)
 
 
 def position_target_local_ned(v: VehicleView, now: float, c: Context) -> MAVLinkMessage | None:

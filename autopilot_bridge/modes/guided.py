@@ -228,6 +228,7 @@ class ModeGuided(SpeedOverrides, Mode):
             vn, ve, vu = self.vel_target
             an, ae, au = self.acc_target
             if sub is SubMode.VELACCEL:
+                vn, ve, vu = ap.fence.adjust_velocity(vn, ve, vu, dt)  # AC_Avoid: stop short of the fence
                 vn, ve = pos.input_vel_accel_xy(vn, ve, an, ae, dt, False)
                 vu = pos.input_vel_accel_z(vu, au, dt, False)
                 self.vel_target = (vn, ve, vu)
