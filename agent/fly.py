@@ -82,6 +82,9 @@ class FlightRecorder(Protocol):
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--connect", default="udpin:0.0.0.0:14550", metavar="URL",
                         help="MAVLink URL (udpin:0.0.0.0:14550, tcp:127.0.0.1:5760, /dev/ttyACM0, ...)")
+    parser.add_argument("--baud", type=int, default=None,
+                        help="a serial --connect's baud rate (default: the one in the URL, e.g. /dev/ttyUSB0,57600, "
+                             "else 115200); a SiK radio and ArduPilot's SERIALn_BAUD default want 57600")
     parser.add_argument("--policy", default="shipped", help="shipped | pid | PATH to a DDPG checkpoint")
     parser.add_argument("--sysid", type=int, default=None, help="the chaser's system id (default: first copter)")
     parser.add_argument("--intruder-sysid", type=int, default=None,
@@ -227,10 +230,11 @@ def run(args: argparse.Namespace, recorder: FlightRecorder | None = None) -> int
     warn_on_camera_pitch(policy, args.camera_mount_pitch)
     warn_on_box_frame(policy, box_frame_from_args(args), level_hold_from_args(args))
     vcfg = VehicleConfig(url=args.connect, sysid=args.sysid, intruder_sysid=args.intruder_sysid, lockstep=False,
+                         baud=args.baud,
                          heartbeat_timeout_s=args.heartbeat_timeout, arm_timeout_s=args.arm_timeout)
     try:
         vehicle = MavlinkVehicle(config=vcfg)
-    except OSError as exc:
+    except (OSError, ValueError) as exc:
         log.error("refusing to fly: %s", exc)
         return EXIT_REFUSED
     with vehicle:

@@ -31,20 +31,41 @@ def ensure_mavlink2() -> Any:
     return mavutil.mavlink
 
 
-def connect(url: str, *, source_system: int = 255, source_component: int = 191) -> Any:
-    """Open ``url`` (``udpin:0.0.0.0:14550``, ``udpout:...``, ``tcp:127.0.0.1:5760``, serial) as MAVLink 2.
+DEFAULT_BAUD = 115200  # pymavlink's; a SiK telemetry radio and ArduPilot's SERIALn_BAUD 57 want 57600
+NETWORK_PREFIXES = ("udp", "udpin:", "udpout:", "udpbcast:", "tcp:", "tcpin:")
+
+
+def serial_device(url: str, baud: int | None = None) -> tuple[str, int]:
+    """(device, baud) of a serial URL: ``/dev/ttyUSB0,57600`` or ``/dev/ttyUSB0:57600`` (MAVProxy's
+    ``--master`` forms) or a bare device with ``baud`` (default ``DEFAULT_BAUD``). A baud in the URL
+    and a different ``baud`` given is an error."""
+    device, sep, tail = url.rpartition(",") if "," in url else url.rpartition(":")
+    if sep and tail.isdigit() and device:
+        if baud is not None and baud != int(tail):
+            raise ValueError(f"{url!r} says baud {tail} but {baud} was given")
+        return device, int(tail)
+    return url, DEFAULT_BAUD if baud is None else baud
+
+
+def connect(url: str, *, source_system: int = 255, source_component: int = 191, baud: int | None = None) -> Any:
+    """Open ``url`` (``udpin:0.0.0.0:14550``, ``udpout:...``, ``tcp:127.0.0.1:5760``, a serial device
+    such as ``/dev/ttyACM0`` or ``/dev/ttyUSB0,57600``) as MAVLink 2; ``baud`` for a serial device
+    (default 115200, or the one in the URL).
 
     Raises OSError with the URL in the message when the endpoint cannot be opened (port in use,
-    TCP refused). Default ids: sysid 255 (a GCS, the id ArduCopter's SYSID_MYGCS expects),
-    component 191 (MAV_COMP_ID_ONBOARD_COMPUTER).
+    TCP refused, no such device). Default ids: sysid 255 (a GCS, the id ArduCopter's SYSID_MYGCS
+    expects), component 191 (MAV_COMP_ID_ONBOARD_COMPUTER).
     """
     ensure_mavlink2()
+    device, rate = (url, DEFAULT_BAUD) if url.startswith(NETWORK_PREFIXES) else serial_device(url, baud)
     try:
         conn = mavutil.mavlink_connection(
-            url, source_system=source_system, source_component=source_component, autoreconnect=False,
-            dialect="ardupilotmega",
+            device, baud=rate, source_system=source_system, source_component=source_component,
+            autoreconnect=False, dialect="ardupilotmega",
         )
     except (OSError, socket.error) as exc:
+        raise OSError(f"cannot open MAVLink endpoint {url!r}: {exc}") from exc
+    except Exception as exc:  # pyserial's SerialException (an IOError subclass in 3.x, but be sure)
         raise OSError(f"cannot open MAVLink endpoint {url!r}: {exc}") from exc
     sock = getattr(conn, "port", None)
     if isinstance(sock, socket.socket):

@@ -196,6 +196,7 @@ class VehicleConfig:
     intruder_sysid: int | None = wc.INTRUDER_SYSID  # ground truth source; None for a real flight
     source_system: int = 255
     source_component: int = 191  # MAV_COMP_ID_ONBOARD_COMPUTER
+    baud: int | None = None  # a serial url's baud (None: the one in the url, else 115200)
     heartbeat_timeout_s: float = 15.0
     command_timeout_s: float = 1.5  # per try
     command_retries: int = 3
@@ -226,7 +227,8 @@ class MavlinkVehicle:
         if cfg.body_frame not in (MAV_FRAME_BODY_NED, MAV_FRAME_BODY_OFFSET_NED):
             raise ValueError(f"body_frame must be 8 (BODY_NED) or 9 (BODY_OFFSET_NED), got {cfg.body_frame}")
         self.config = cfg
-        self.conn = connect(cfg.url, source_system=cfg.source_system, source_component=cfg.source_component)
+        self.conn = connect(cfg.url, source_system=cfg.source_system, source_component=cfg.source_component,
+                            baud=cfg.baud)
         self.sysid: int | None = cfg.sysid
         self.compid: int = 1
         self.telemetry: Telemetry | None = None
