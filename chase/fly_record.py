@@ -61,7 +61,11 @@ class FlightRecord:
         if self.want_video:
             self.video = ReplayVideo(self.out_dir / VIDEO, VideoConfig(fps=1.0 / self.args.control_period))
         self._tlog = TlogRecorder(self.out_dir / AGENT_TLOG)
-        vehicle.add_listener(self._tlog.handle)
+        vehicle.add_listener(self._log_message)
+
+    def _log_message(self, msg: Any) -> None:
+        if self._tlog is not None:  # None once closed: the vehicle may still read a message after
+            self._tlog.handle(msg)
 
     def step(self, vehicle: MavlinkVehicle, step: FlightStep) -> None:
         t, it = vehicle.telemetry, vehicle.intruder
@@ -80,14 +84,15 @@ class FlightRecord:
             distance_m=distance, box=step.box, centring_error=None if step.box is None else align_error(step.box),
             align=terms.align, track=terms.track, penalty=terms.penalty, reward=terms.total,
             setpoint=tuple(float(v) for v in step.setpoint))
-        assert self.steps is not None, "attach() first"
+        if self.steps is None:
+            raise RuntimeError("FlightRecord.step before attach")
         self.steps.write(record)
+        image = None
+        frame = step.frame
+        if frame is not None and frame.index != self._last_frame_index:  # a new camera frame this step
+            self._last_frame_index, image = frame.index, frame.image
+            self.frames_seen += 1
         if self.video is not None:
-            image = None
-            frame = step.frame
-            if frame is not None and frame.index != self._last_frame_index:
-                self._last_frame_index, image = frame.index, frame.image
-                self.frames_seen += 1
             self.video.add(record, image, synthetic=True if self.args.source == "tracker" else None)
 
     def close(self, code: int, problem: str | None) -> None:
@@ -96,6 +101,7 @@ class FlightRecord:
         self.steps.close()
         if self._tlog is not None:
             self._tlog.close()
+            self._tlog = None
         if self.video is not None:
             self.video.close()
         cols = read_steps(self.out_dir / STEPS_CSV)
