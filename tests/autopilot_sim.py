@@ -60,6 +60,10 @@ class Sim:
             self.ap.guided.set_velaccel(np.array(vel), None, yaw)
             self.run(0.25, each)
 
+    def texts(self) -> list[str]:
+        """The STATUSTEXTs queued since the last call."""
+        return [text for _, text in self.ap.pop_statustexts()]
+
     def speed(self) -> float:
         return float(math.hypot(self.s.velocity_ned[0], self.s.velocity_ned[1]))
 

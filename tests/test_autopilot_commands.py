@@ -9,6 +9,8 @@ import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
+from autopilot_sim import Sim
+
 from autopilot_bridge import arming
 from autopilot_bridge.autopilot import (
     MAV_STATE_ACTIVE,
@@ -23,23 +25,7 @@ from autopilot_bridge.parameters import ParameterStore
 from flightsim.geodesy import CMAC
 from flightsim.multirotor import Multirotor
 
-
-class Bench:
-    def __init__(self, **params: float) -> None:
-        self.vehicle = Multirotor()
-        self.params = ParameterStore()
-        for k, v in params.items():
-            self.params.set(k, v, persist=False)
-        self.ap = Autopilot(self.vehicle, self.params, CMAC, "chaser")
-        self.t = 0.0
-
-    def run(self, seconds: float) -> None:
-        for _ in range(int(round(seconds / self.vehicle.dt))):
-            self.vehicle.step(self.ap.update(self.t))
-            self.t += self.vehicle.dt
-
-    def texts(self) -> list[str]:
-        return [text for _, text in self.ap.pop_statustexts()]
+Bench = Sim  # the in-process vehicle + autopilot (tests/autopilot_sim.py)
 
 
 def test_result_and_severity_codes_match_mavlink() -> None:

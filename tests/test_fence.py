@@ -20,10 +20,6 @@ def _fenced(**extra: float) -> Sim:
     return sim
 
 
-def _texts(sim: Sim) -> list[str]:
-    return [text for _, text in sim.ap.pop_statustexts()]
-
-
 def test_names_and_the_sqrt_controller_match_arducopter() -> None:
     assert fence_names(2) == "Circle fence" and fence_names(3) == "Max Alt and Circle fences"
     assert sqrt_controller(0.5, 1.0, 1.0, 0.02) == 0.5  # linear inside accel / p^2 = 1 m
@@ -36,7 +32,7 @@ def test_off_by_default_a_chase_flies_straight_through() -> None:
     sim.hover(10.0)
     sim.send_vel((6.0, 0.0, 0.0), 9.0)
     assert sim.s.position_ned[0] > 40.0 and sim.ap.mode == ModeNumber.GUIDED
-    assert sim.ap.fence.breaches == 0 and "breached" not in " ".join(_texts(sim))
+    assert sim.ap.fence.breaches == 0 and "breached" not in " ".join(sim.texts())
 
 
 def test_guided_velocity_stops_short_of_the_circle_and_slides_along_it() -> None:
@@ -66,22 +62,22 @@ def test_a_climb_stops_under_the_ceiling() -> None:
 
 def test_without_avoidance_a_breach_switches_to_rtl_with_arducopters_texts() -> None:
     sim = _fenced(AVOID_ENABLE=0)
-    _texts(sim)
+    sim.texts()
     sim.send_vel((6.0, 0.0, 0.0), 8.0)
-    texts = _texts(sim)
+    texts = sim.texts()
     fence = sim.ap.fence
     assert sim.ap.mode == ModeNumber.RTL and sim.ap.armed
     assert "Circle fence breached" in texts and "Manual recovery started" in texts
     assert fence.breaches == TYPE_CIRCLE and fence.breach_count == 1 and fence.breach_type() == BREACH_BOUNDARY
     sim.run(25.0)  # RTL flies home: back inside, the breach clears
-    assert fence.breaches == 0 and "Fence breach cleared" in _texts(sim)
+    assert fence.breaches == 0 and "Fence breach cleared" in sim.texts()
     assert float(np.hypot(*sim.s.position_ned[:2])) < 25.0
 
 
 def test_report_only_keeps_guided_and_the_backup_fence_reports_again() -> None:
     sim = _fenced(AVOID_ENABLE=0, FENCE_ACTION=0)
     sim.send_vel((6.0, 0.0, 0.0), 10.0)  # to ~55 m: 30 m breached, then the backup 20 m farther
-    texts = _texts(sim)
+    texts = sim.texts()
     assert sim.ap.mode == ModeNumber.GUIDED
     assert texts.count("Circle fence breached") == 2 and sim.ap.fence.breach_count == 2
 
@@ -99,11 +95,11 @@ def test_far_outside_it_lands_and_on_the_ground_it_disarms() -> None:
     sim.ap.place((200.0, 0.0, -10.0), 0.0, airborne=True)  # home stays where it was
     sim.params.set("FENCE_ENABLE", 1, persist=False)  # switched on 200 m out: 170 m past the circle
     sim.run(0.5)
-    assert sim.ap.mode == ModeNumber.LAND and "Circle fence breached" in _texts(sim)
+    assert sim.ap.mode == ModeNumber.LAND and "Circle fence breached" in sim.texts()
     ground = Sim(FENCE_ALT_MAX=10)
     ground.arm_guided()  # armed on the ground, home here
     ground.params.set("FENCE_ALT_MAX", 10, persist=False)
     ground.ap.home_ned = (0.0, 0.0, ground.ap.home_ned[2] + 15.0)  # home 15 m below: already over the ceiling
     ground.params.set("FENCE_ENABLE", 1, persist=False)
     ground.run(0.5)
-    assert not ground.ap.armed and "Disarming motors" in _texts(ground)
+    assert not ground.ap.armed and "Disarming motors" in ground.texts()
