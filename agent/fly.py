@@ -256,8 +256,9 @@ def run(args: argparse.Namespace, recorder: FlightRecorder | None = None) -> int
                 if args.video is not None:
                     from agent.video import VideoFeed
 
-                    # None until the heartbeat names the vehicle (preflight): its ATTITUDE turns the track
-                    feed = VideoFeed(args.video, camera_sysid=camera_sysid or args.sysid, loop=args.video_loop)
+                    # None until --sysid (_retarget_camera) or the heartbeat (preflight) names the
+                    # vehicle: its ATTITUDE turns the track
+                    feed = VideoFeed(args.video, camera_sysid=camera_sysid, loop=args.video_loop)
             except (OSError, ValueError) as exc:  # FileNotFoundError is an OSError
                 log.error("refusing to fly with --source vision: %s", exc)
                 return EXIT_REFUSED

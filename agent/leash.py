@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from agent.action import VelocityCommand
+from agent.kinematics import body_to_ned, ned_to_body
 from agent.settings_arg import bounded_float
 
 
@@ -59,14 +60,12 @@ class Leash:
                 and offset_ne is not None and np.all(np.isfinite(offset_ne))):
             distance = float(np.hypot(offset_ne[0], offset_ne[1]))
             if distance > 1e-6:
-                out = np.asarray(offset_ne[:2], float) / distance  # unit vector away from the anchor
-                c, s = math.cos(yaw_rad), math.sin(yaw_rad)
-                vel = np.array([forward * c - right * s, forward * s + right * c])  # body -> NE
+                out = np.array([offset_ne[0], offset_ne[1], 0.0]) / distance  # away from the anchor, level
+                vel = body_to_ned((forward, right, down), yaw_rad)
                 outward = float(vel @ out)
                 allowed = self.allowed_speed(self.max_range_m - distance)
                 if outward > allowed:
-                    vel = vel + (allowed - outward) * out
-                    forward, right = float(vel[0] * c + vel[1] * s), float(-vel[0] * s + vel[1] * c)
+                    forward, right, _ = ned_to_body(vel + (allowed - outward) * out, yaw_rad)
         if (forward, right, down) == (command.forward_mps, command.right_mps, command.down_mps):
             return command
         return VelocityCommand(forward, right, down, command.yaw_rate_rads)

@@ -63,9 +63,7 @@ def connect(url: str, *, source_system: int = 255, source_component: int = 191, 
             device, baud=rate, source_system=source_system, source_component=source_component,
             autoreconnect=False, dialect="ardupilotmega",
         )
-    except (OSError, socket.error) as exc:
-        raise OSError(f"cannot open MAVLink endpoint {url!r}: {exc}") from exc
-    except Exception as exc:  # pyserial's SerialException (an IOError subclass in 3.x, but be sure)
+    except (OSError, socket.error) as exc:  # pyserial's SerialException is an OSError too
         raise OSError(f"cannot open MAVLink endpoint {url!r}: {exc}") from exc
     sock = getattr(conn, "port", None)
     if isinstance(sock, socket.socket):

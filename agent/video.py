@@ -11,8 +11,9 @@ Why a thread: a live source buffers frames while nobody reads, and a control loo
 frame per step would then act on ever older images; the thread keeps reading at the camera's own
 rate and only the newest few frames are kept. A file has no rate of its own, so by default it is
 played at its frame rate (``CAP_PROP_FPS``, else ``DEFAULT_FILE_FPS``) as a camera would deliver
-it, and ends there (or, with ``loop``, starts again: a recorded clip for a dry run). The camera's attitude at capture is not known: the vision path then turns its
-track by the autopilot's latest ATTITUDE (``VisionSource``), right for a camera fixed to the body.
+it, and ends there (or, with ``loop``, starts again: a recorded clip for a dry run). The camera's
+attitude at capture is not known: the vision path then turns its track by the autopilot's latest
+ATTITUDE (``VisionSource``), right for a camera fixed to the body.
 """
 
 from __future__ import annotations

@@ -118,6 +118,11 @@ class Fence:
         """The fences being checked (AC_Fence::get_enabled_fences)."""
         return self.present if self.enabled else 0
 
+    @property
+    def sys_status_enabled(self) -> bool:
+        """AC_Fence::sys_status_enabled: SYS_STATUS's GEOFENCE enabled bit (on, with an action)."""
+        return bool(self.present) and self.enabled and int(self._p("FENCE_ACTION")) != ACTION_REPORT_ONLY
+
     def _p(self, name: str) -> float:
         return float(self.ap.params[name])
 

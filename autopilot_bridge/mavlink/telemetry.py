@@ -137,9 +137,9 @@ def sys_status(v: VehicleView, now: float, c: Context) -> MAVLinkMessage:
     fence = getattr(v.ap, "fence", None)
     if fence is not None and fence.present:
         present |= M.MAV_SYS_STATUS_GEOFENCE
-        if fence.enabled and int(v.ap.params["FENCE_ACTION"]) != 0:
+        if fence.sys_status_enabled:
             enabled |= M.MAV_SYS_STATUS_GEOFENCE
-        if fence.breaches:
+        if fence.breaches:  # AC_Fence::sys_status_failed
             health &= ~M.MAV_SYS_STATUS_GEOFENCE
     if v.prearm_ok(now):
         health |= PREARM
